@@ -1,0 +1,1 @@
+"""Bring-up of the ML-MPC node graph (process management; no numerics)."""

@@ -1,0 +1,20 @@
+"""Where the graph's node executables are, in the built workspace (ament index)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_prefix
+
+# name -> (package, executable)
+GRAPH = {
+    'plant': ('mlmpc_plant', 'plant_node'),
+    'mpc': ('mlmpc_controller', 'mpc_node'),
+    'learner': ('mlmpc_learner', 'learner_node'),
+}
+
+
+def executable(package: str, name: str) -> str:
+    path = Path(get_package_prefix(package)) / 'lib' / package / name
+    if not path.exists():
+        raise FileNotFoundError(f'{path} not found: build the workspace (scripts/setup.sh)')
+    return str(path)

@@ -1,0 +1,282 @@
+"""Campaign configuration: defaults, YAML/JSON files, `key=value` overrides, validation.
+
+Every key has a default here; a file or an override may only set keys that exist,
+so a typo is refused with a message that names it instead of being ignored.
+"""
+from __future__ import annotations
+
+import copy
+import json
+import math
+from pathlib import Path
+
+import yaml
+
+METHODS = ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc')
+
+DEFAULTS: dict = {
+    'batches': 10,
+    'seed': 0,
+    'plant': {
+        'kind': 'reactor',
+        'dt': 0.2,  # min; 400 samples per 80 min batch
+        'batch_minutes': 80.0,
+        'noise_std': 0.1,  # degC, on the measured temperature
+        'ca_noise_std': 0.002,  # mol/l, on the measured concentration
+        # first batch -> UA/MCp (1/min); fouling from batch 7
+        'theta_schedule': {1: 0.09, 7: 0.05},
+        'T0': 20.0,  # degC
+        'CA0': 0.9,  # mol/l
+        'k0': 2.53e19,  # l/(mol min)
+        'E_R': 13550.0,  # K
+        'dHV_MCp': -1.64,  # K l/mol
+        'rtol': 1e-10,
+        'atol': 1e-12,
+        'ode_method': 'Radau',  # stiff implicit solver of solve_ivp (Radau, BDF or LSODA)
+    },
+    'reference': {
+        # (t [min], T [degC]), piecewise linear
+        'points': [[0.0, 20.0], [20.0, 30.0], [50.0, 30.0], [60.0, 35.0],
+                   [70.0, 35.0], [80.0, 25.0]],
+    },
+    'mpc': {
+        'horizon': 30,
+        'Q': 1.0e6,
+        'R': 1.0e6,
+        'P': 1.0e6,  # terminal weight on the tracking error
+        'u_min': 10.0, 'u_max': 50.0,  # degC
+        'du_min': -1.0, 'du_max': 1.0,  # per sample (in-batch delta u)
+        'Du_min': -10.0, 'Du_max': 10.0,  # batch to batch, u^i - u^(i-1)
+        'x_min': None, 'x_max': None,  # optional state bounds (soft-free: hard)
+        'terminal_x_min': None, 'terminal_x_max': None,  # optional terminal set Omega
+        'u_init': 20.0,  # input before the first sample and batch-1 "previous batch" input
+        # accept OSQP "solved inaccurate" when the primal residual is below this (degC)
+        'inaccurate_tol': 1e-4,
+        'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polish': True},
+    },
+    'learner': {
+        'method': 'm1',
+        'theta_hat0': 3.0,  # 1/min, poorly chosen on purpose (true 0.09)
+        'd_hat0': 0.0,  # K/min
+        'theta_min': 0.0, 'theta_max': 5.0,
+        # d_hat per interval: 'mean' of the reaction heat at k and k+1, or 'point' (k)
+        'm1': {'d_interval': 'mean'},
+        'm1_ls': {'ridge': 1e-9},  # relative to the regressor energy
+        # lambda is dimensionless (scaled by the estimated noise std, see estimators/m2.py);
+        # penalty 'tv' on d differences or the paper's literal 'l1' on gamma
+        'm2': {'lambda': 100.0, 'penalty': 'tv', 'noise_floor': 0.01,
+               'filter_order': 2, 'filter_cutoff': 0.1},
+        'm3': {'gamma_theta': 1e-4, 'lambda_d': 0.25, 'eps': 0.1, 'smooth_cutoff': 0.1},
+        'ilmpc': {'lambda_d': 1.0, 'smooth_cutoff': 0.1},
+        'ilc': {'gain': 0.5, 'q_cutoff': 0.2, 'q_order': 2},
+    },
+    # exact-model bound (nmpc.py): successive linearisation of Eq. 15
+    'nmpc': {
+        'substeps': 4,  # RK4 steps per sample for the prediction and its sensitivities
+        'max_iter': 5,  # linearise-and-solve iterations per sample
+        'tol': 1e-3,  # degC; stop when the input sequence changes less than this
+    },
+    'output': {
+        'figures': True,
+        'trajectories': True,  # trajectories/batch_NNN.npz
+        'tracking_batches': None,  # batches in tracking.png; None: 1, 2, 6, 7, 8, last
+    },
+}
+
+
+class ConfigError(ValueError):
+    """A configuration key or value is not acceptable; the message names it."""
+
+
+def default_config() -> dict:
+    return copy.deepcopy(DEFAULTS)
+
+
+def _merge(base: dict, new: dict, prefix: str) -> None:
+    for key, value in new.items():
+        name = f'{prefix}{key}'
+        if key not in base:
+            raise ConfigError(f'unknown config key {name!r}')
+        if isinstance(base[key], dict) and key != 'theta_schedule':
+            if not isinstance(value, dict):
+                raise ConfigError(f'config key {name!r} must be a mapping')
+            _merge(base[key], value, name + '.')
+        else:
+            base[key] = value
+
+
+def parse_override(text: str) -> dict:
+    """'a.b.c=value' -> {'a': {'b': {'c': value}}}, the value parsed as YAML."""
+    if '=' not in text:
+        raise ConfigError(f'override {text!r} is not key=value')
+    key, raw = text.split('=', 1)
+    key = key.strip()
+    if not key:
+        raise ConfigError(f'override {text!r} has an empty key')
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(f'override {key!r}: cannot parse value {raw!r}: {exc}') from exc
+    node: dict = {}
+    cursor = node
+    parts = key.split('.')
+    for part in parts[:-1]:
+        cursor[part] = {}
+        cursor = cursor[part]
+    cursor[parts[-1]] = value
+    return node
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
+    cfg = default_config()
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f'config file {str(path)!r} does not exist')
+        text = path.read_text()
+        try:
+            data = json.loads(text) if path.suffix == '.json' else yaml.safe_load(text)
+        except (ValueError, yaml.YAMLError) as exc:
+            raise ConfigError(f'config file {str(path)!r} is not valid: {exc}') from exc
+        if data is not None:
+            if not isinstance(data, dict):
+                raise ConfigError(f'config file {str(path)!r} must hold a mapping')
+            _merge(cfg, data, '')
+    for text in overrides:
+        _merge(cfg, parse_override(text), '')
+    validate(cfg)
+    return cfg
+
+
+def _number(cfg: dict, dotted: str, *, positive=False, nonneg=False, integer=False,
+            allow_none=False):
+    node = cfg
+    for part in dotted.split('.'):
+        node = node[part]
+    if node is None and allow_none:
+        return
+    ok_type = isinstance(node, int) if integer else isinstance(node, (int, float))
+    if isinstance(node, bool) or not ok_type or not math.isfinite(node):
+        kind = 'an integer' if integer else 'a finite number'
+        raise ConfigError(f'config key {dotted!r} must be {kind}, got {node!r}')
+    if positive and node <= 0:
+        raise ConfigError(f'config key {dotted!r} must be > 0, got {node!r}')
+    if nonneg and node < 0:
+        raise ConfigError(f'config key {dotted!r} must be >= 0, got {node!r}')
+
+
+def validate(cfg: dict) -> None:
+    _number(cfg, 'batches', positive=True, integer=True)
+    _number(cfg, 'seed', nonneg=True, integer=True)
+    p = cfg['plant']
+    if p['kind'] not in ('reactor',):
+        raise ConfigError(f"config key 'plant.kind' must be 'reactor', got {p['kind']!r}")
+    for key in ('dt', 'batch_minutes', 'CA0', 'k0', 'E_R', 'rtol', 'atol'):
+        _number(cfg, f'plant.{key}', positive=True)
+    for key in ('noise_std', 'ca_noise_std'):
+        _number(cfg, f'plant.{key}', nonneg=True)
+    _number(cfg, 'plant.T0')
+    _number(cfg, 'plant.dHV_MCp')
+    if p['ode_method'] not in ('Radau', 'BDF', 'LSODA'):
+        raise ConfigError("config key 'plant.ode_method' must be Radau, BDF or LSODA, "
+                          f"got {p['ode_method']!r}")
+    ratio = p['batch_minutes'] / p['dt']
+    if abs(ratio - round(ratio)) > 1e-9:
+        raise ConfigError("config key 'plant.batch_minutes' must be a multiple of 'plant.dt'")
+    sched = p['theta_schedule']
+    if not isinstance(sched, dict) or not sched:
+        raise ConfigError("config key 'plant.theta_schedule' must be a non-empty mapping "
+                          'first batch -> theta')
+    clean = {}
+    for first, theta in sched.items():
+        try:
+            first_i = int(first)
+        except (TypeError, ValueError):
+            raise ConfigError(f"config key 'plant.theta_schedule' has a non-integer batch {first!r}")
+        if first_i < 1 or isinstance(theta, bool) or not isinstance(theta, (int, float)) \
+                or not math.isfinite(theta) or theta <= 0:
+            raise ConfigError(f"config key 'plant.theta_schedule' entry {first!r}: {theta!r} "
+                              'needs a batch >= 1 and a theta > 0')
+        clean[first_i] = float(theta)
+    if 1 not in clean:
+        raise ConfigError("config key 'plant.theta_schedule' must give theta for batch 1")
+    p['theta_schedule'] = dict(sorted(clean.items()))
+
+    pts = cfg['reference']['points']
+    try:
+        arr = [(float(a), float(b)) for a, b in pts]
+    except (TypeError, ValueError):
+        raise ConfigError("config key 'reference.points' must be a list of [t, value] pairs")
+    if len(arr) < 2 or any(b[0] <= a[0] for a, b in zip(arr, arr[1:])):
+        raise ConfigError("config key 'reference.points' needs >= 2 points with increasing t")
+
+    m = cfg['mpc']
+    _number(cfg, 'mpc.horizon', positive=True, integer=True)
+    for key in ('Q', 'R', 'P'):
+        _number(cfg, f'mpc.{key}', nonneg=True)
+    for lo, hi in (('u_min', 'u_max'), ('du_min', 'du_max'), ('Du_min', 'Du_max')):
+        _number(cfg, f'mpc.{lo}')
+        _number(cfg, f'mpc.{hi}')
+        if m[lo] > m[hi]:
+            raise ConfigError(f"config key 'mpc.{lo}' must be <= 'mpc.{hi}'")
+    for key in ('x_min', 'x_max', 'terminal_x_min', 'terminal_x_max'):
+        _number(cfg, f'mpc.{key}', allow_none=True)
+    _number(cfg, 'mpc.u_init')
+    if not m['u_min'] <= m['u_init'] <= m['u_max']:
+        raise ConfigError("config key 'mpc.u_init' must lie in [mpc.u_min, mpc.u_max]")
+    if not m['du_min'] <= 0.0 <= m['du_max']:
+        raise ConfigError("config keys 'mpc.du_min' <= 0 <= 'mpc.du_max' are needed "
+                          '(holding the input must be allowed)')
+    if not m['Du_min'] <= 0.0 <= m['Du_max']:
+        raise ConfigError("config keys 'mpc.Du_min' <= 0 <= 'mpc.Du_max' are needed "
+                          '(repeating the previous batch must be allowed)')
+    _number(cfg, 'mpc.inaccurate_tol', positive=True)
+    _number(cfg, 'mpc.osqp.eps_abs', positive=True)
+    _number(cfg, 'mpc.osqp.eps_rel', nonneg=True)
+    _number(cfg, 'mpc.osqp.max_iter', positive=True, integer=True)
+
+    ln = cfg['learner']
+    if ln['method'] not in METHODS:
+        raise ConfigError(f"config key 'learner.method' must be one of {', '.join(METHODS)}, "
+                          f"got {ln['method']!r}")
+    _number(cfg, 'learner.theta_hat0', positive=True)
+    _number(cfg, 'learner.d_hat0')
+    _number(cfg, 'learner.theta_min', nonneg=True)
+    _number(cfg, 'learner.theta_max', positive=True)
+    if not ln['theta_min'] <= ln['theta_hat0'] <= ln['theta_max']:
+        raise ConfigError("config key 'learner.theta_hat0' must lie in "
+                          '[learner.theta_min, learner.theta_max]')
+    _number(cfg, 'learner.m2.lambda', nonneg=True)
+    _number(cfg, 'learner.m2.filter_cutoff', positive=True)
+    if not cfg['learner']['m2']['filter_cutoff'] < 1.0:
+        raise ConfigError("config key 'learner.m2.filter_cutoff' must be < 1 "
+                          '(a fraction of the Nyquist frequency)')
+    _number(cfg, 'learner.m3.gamma_theta', nonneg=True)
+    _number(cfg, 'learner.m3.lambda_d', nonneg=True)
+    _number(cfg, 'learner.m3.eps', positive=True)
+
+    _number(cfg, 'nmpc.substeps', positive=True, integer=True)
+    _number(cfg, 'nmpc.max_iter', positive=True, integer=True)
+    _number(cfg, 'nmpc.tol', positive=True)
+    out = cfg['output']
+    for key in ('figures', 'trajectories'):
+        if not isinstance(out[key], bool):
+            raise ConfigError(f"config key 'output.{key}' must be true or false, got {out[key]!r}")
+    tb = out['tracking_batches']
+    if tb is not None and (not isinstance(tb, list) or not all(
+            isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in tb)):
+        raise ConfigError("config key 'output.tracking_batches' must be null or a list of "
+                          f'batch numbers >= 1, got {tb!r}')
+
+
+def n_samples(cfg: dict) -> int:
+    return int(round(cfg['plant']['batch_minutes'] / cfg['plant']['dt']))
+
+
+def theta_for_batch(cfg: dict, batch: int) -> float:
+    """The plant's true theta in `batch` from the schedule (last entry at or before it)."""
+    theta = None
+    for first, value in cfg['plant']['theta_schedule'].items():
+        if first <= batch:
+            theta = value
+    return float(theta)
