@@ -14,14 +14,13 @@ case ":$PATH:" in *":$_mlmpc_venv/bin:"*) ;; *) export PATH="$_mlmpc_venv/bin:$P
 # What ros_wheels_bootstrapper would compute before re-executing: the venv's lib/ and
 # every site-packages/ros_*.libs. Setting it, with the guard, before Python starts
 # means no os.execve (which would restart pytest and lose its state).
-_mlmpc_ld="$_mlmpc_venv/lib"
-for _d in "$_mlmpc_site"/ros_*.libs; do
-  [ -d "$_d" ] && _mlmpc_ld="$_mlmpc_ld:$_d"
+for _d in "$_mlmpc_venv/lib" "$_mlmpc_site"/ros_*.libs; do
+  [ -d "$_d" ] || continue
+  case ":${LD_LIBRARY_PATH:-}:" in
+    *":$_d:"*) ;;
+    *) export LD_LIBRARY_PATH="$_d${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" ;;
+  esac
 done
-case ":${LD_LIBRARY_PATH:-}:" in
-  *":$_mlmpc_venv/lib:"*) ;;
-  *) export LD_LIBRARY_PATH="$_mlmpc_ld${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" ;;
-esac
 export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
 
 # The venv is the underlay prefix (ament index, CMake configs of the wheels).
@@ -40,4 +39,4 @@ if [ -z "${MLMPC_ENV_NO_WORKSPACE:-}" ] && [ -f "$_mlmpc_root/ros2_ws/install/se
   source "$_mlmpc_root/ros2_ws/install/setup.bash"
   eval "$_mlmpc_u"
 fi
-unset _mlmpc_root _mlmpc_venv _mlmpc_site _mlmpc_ld _d _mlmpc_u
+unset _mlmpc_root _mlmpc_venv _mlmpc_site _d _mlmpc_u

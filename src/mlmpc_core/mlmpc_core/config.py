@@ -52,7 +52,11 @@ DEFAULTS: dict = {
         'u_init': 20.0,  # input before the first sample and batch-1 "previous batch" input
         # accept OSQP "solved inaccurate" when the primal residual is below this (degC)
         'inaccurate_tol': 1e-4,
-        'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polish': True},
+        # warm-start OSQP from the last plan shifted by one sample (else: the last plan)
+        'warm_shift': True,
+        # polish off: it doubles the time per sample, and its C code prints to stdout
+        'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polish': False,
+                 'check_termination': 25, 'adaptive_rho': True, 'scaling': 10},
     },
     'learner': {
         'method': 'm1',
@@ -64,7 +68,8 @@ DEFAULTS: dict = {
         'm1_ls': {'ridge': 1e-9},  # relative to the regressor energy
         # lambda is dimensionless (scaled by the estimated noise std, see estimators/m2.py);
         # penalty 'tv' on d differences or the paper's literal 'l1' on gamma
-        'm2': {'lambda': 100.0, 'penalty': 'tv', 'noise_floor': 0.01,
+        'm2': {'lambda': 100.0, 'penalty': 'fused', 'rho': 0.1, 'noise_floor': 0.01,
+               'prefilter_cutoff': 0.2,
                'filter_order': 2, 'filter_cutoff': 0.1},
         'm3': {'gamma_theta': 1e-4, 'lambda_d': 0.25, 'eps': 0.1, 'smooth_cutoff': 0.1},
         'ilmpc': {'lambda_d': 1.0, 'smooth_cutoff': 0.1},
