@@ -7,25 +7,29 @@ _mlmpc_root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 _mlmpc_venv="$_mlmpc_root/.venv"
 _mlmpc_site="$_mlmpc_venv/lib/python3.11/site-packages"
 
+# Prepend a directory to a colon list once, so sourcing twice changes nothing.
+_mlmpc_prepend() {
+  case ":${!1:-}:" in
+    *":$2:"*) ;;
+    *) export "$1=$2${!1:+:${!1}}" ;;
+  esac
+}
+
 export MLMPC_ROOT="$_mlmpc_root"
 export VIRTUAL_ENV="$_mlmpc_venv"
-case ":$PATH:" in *":$_mlmpc_venv/bin:"*) ;; *) export PATH="$_mlmpc_venv/bin:$PATH" ;; esac
+_mlmpc_prepend PATH "$_mlmpc_venv/bin"
 
 # What ros_wheels_bootstrapper would compute before re-executing: the venv's lib/ and
 # every site-packages/ros_*.libs. Setting it, with the guard, before Python starts
 # means no os.execve (which would restart pytest and lose its state).
 for _d in "$_mlmpc_venv/lib" "$_mlmpc_site"/ros_*.libs; do
-  [ -d "$_d" ] || continue
-  case ":${LD_LIBRARY_PATH:-}:" in
-    *":$_d:"*) ;;
-    *) export LD_LIBRARY_PATH="$_d${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}" ;;
-  esac
+  [ -d "$_d" ] && _mlmpc_prepend LD_LIBRARY_PATH "$_d"
 done
 export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
 
 # The venv is the underlay prefix (ament index, CMake configs of the wheels).
-export AMENT_PREFIX_PATH="$_mlmpc_venv${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
-export CMAKE_PREFIX_PATH="$_mlmpc_venv${CMAKE_PREFIX_PATH:+:$CMAKE_PREFIX_PATH}"
+_mlmpc_prepend AMENT_PREFIX_PATH "$_mlmpc_venv"
+_mlmpc_prepend CMAKE_PREFIX_PATH "$_mlmpc_venv"
 export RMW_IMPLEMENTATION=rmw_fastrtps_cpp
 # Discovery stays on this host unless the caller widened it.
 export ROS_AUTOMATIC_DISCOVERY_RANGE=${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}
@@ -40,3 +44,4 @@ if [ -z "${MLMPC_ENV_NO_WORKSPACE:-}" ] && [ -f "$_mlmpc_root/ros2_ws/install/se
   eval "$_mlmpc_u"
 fi
 unset _mlmpc_root _mlmpc_venv _mlmpc_site _d _mlmpc_u
+unset -f _mlmpc_prepend
