@@ -12,6 +12,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>mlmpc_interfaces</exec_depend>
   <exec_depend>mlmpc_core</exec_depend>
+  <exec_depend>mlmpc_ros</exec_depend>
   <exec_depend>mlmpc_plant</exec_depend>
   <exec_depend>mlmpc_controller</exec_depend>
   <exec_depend>mlmpc_learner</exec_depend>

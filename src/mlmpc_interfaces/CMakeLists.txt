@@ -10,6 +10,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Measurement.msg"
   "msg/ControlInput.msg"
   "msg/BatchEvent.msg"
+  "msg/ModelUpdate.msg"
   "srv/UpdateModel.srv"
   "srv/StartBatch.srv"
   "srv/GetStatus.srv"

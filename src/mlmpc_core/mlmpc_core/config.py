@@ -52,11 +52,12 @@ DEFAULTS: dict = {
         'u_init': 20.0,  # input before the first sample and batch-1 "previous batch" input
         # accept OSQP "solved inaccurate" when the primal residual is below this (degC)
         'inaccurate_tol': 1e-4,
-        # warm-start OSQP from the last plan shifted by one sample (else: the last plan)
-        'warm_shift': True,
         # polish off: it doubles the time per sample, and its C code prints to stdout
         'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polish': False,
-                 'check_termination': 25, 'adaptive_rho': True, 'scaling': 10},
+                 'check_termination': 25, 'adaptive_rho': True,
+                 # no Ruiz scaling: the objective is already divided by its largest weight,
+                 # and without it a P update refactorises ~25 us faster
+                 'scaling': 0},
     },
     'learner': {
         'method': 'm1',
@@ -65,13 +66,18 @@ DEFAULTS: dict = {
         'theta_min': 0.0, 'theta_max': 5.0,
         # d_hat per interval: 'mean' of the reaction heat at k and k+1, or 'point' (k)
         'm1': {'d_interval': 'mean'},
-        'm1_ls': {'ridge': 1e-9},  # relative to the regressor energy
-        # lambda is dimensionless (scaled by the estimated noise std, see estimators/m2.py);
-        # penalty 'tv' on d differences or the paper's literal 'l1' on gamma
-        'm2': {'lambda': 100.0, 'penalty': 'fused', 'rho': 0.1, 'noise_floor': 0.01,
+        'm1_ls': {'ridge': 1e-9, 'prefilter_cutoff': 0.2},  # ridge: of the regressor energy
+        # lambda is dimensionless (times dt * estimated noise std / sqrt(K), estimators/m2.py);
+        # penalty 'fused' = |d differences| + rho |d|, 'tv' (differences only) or the
+        # paper's literal 'l1' on gamma; prefilter_cutoff: zero-phase low-pass on T and Tj
+        # before the QP, filter_*: on d_hat after it (fractions of Nyquist, >= 1 = off)
+        'm2': {'lambda': 30.0, 'penalty': 'fused', 'rho': 0.1, 'noise_floor': 0.01,
                'prefilter_cutoff': 0.2,
                'filter_order': 2, 'filter_cutoff': 0.1},
-        'm3': {'gamma_theta': 1e-4, 'lambda_d': 0.25, 'eps': 0.1, 'smooth_cutoff': 0.1},
+        # gamma_theta in 1/(degC^2 min^2): the error still falls at 3x, diverges at 10x
+        # eps: width of the projection's boundary layer; 0.01 keeps it below theta = 0.013
+        # (with 0.1 it reaches 0.116, slowing the learning of the true 0.09 and 0.05)
+        'm3': {'gamma_theta': 0.1, 'lambda_d': 0.25, 'eps': 0.01, 'smooth_cutoff': 0.1},
         'ilmpc': {'lambda_d': 1.0, 'smooth_cutoff': 0.1},
         'ilc': {'gain': 0.5, 'q_cutoff': 0.2, 'q_order': 2},
     },
@@ -122,6 +128,12 @@ def parse_override(text: str) -> dict:
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
         raise ConfigError(f'override {key!r}: cannot parse value {raw!r}: {exc}') from exc
+    if isinstance(value, str):
+        # YAML 1.1 reads '1e6' (no dot) as a string; a user means the number
+        try:
+            value = float(value)
+        except ValueError:
+            pass
     node: dict = {}
     cursor = node
     parts = key.split('.')
@@ -259,6 +271,25 @@ def validate(cfg: dict) -> None:
     _number(cfg, 'learner.m3.gamma_theta', nonneg=True)
     _number(cfg, 'learner.m3.lambda_d', nonneg=True)
     _number(cfg, 'learner.m3.eps', positive=True)
+    if not ln['theta_max'] > ln['theta_min']:
+        raise ConfigError("config key 'learner.theta_max' must be > 'learner.theta_min'")
+    if ln['m1']['d_interval'] not in ('mean', 'point'):
+        raise ConfigError("config key 'learner.m1.d_interval' must be 'mean' or 'point', "
+                          f"got {ln['m1']['d_interval']!r}")
+    _number(cfg, 'learner.m1_ls.ridge', nonneg=True)
+    if ln['m2']['penalty'] not in ('fused', 'tv', 'l1'):
+        raise ConfigError("config key 'learner.m2.penalty' must be 'fused', 'tv' or 'l1', "
+                          f"got {ln['m2']['penalty']!r}")
+    _number(cfg, 'learner.m2.rho', nonneg=True)
+    _number(cfg, 'learner.m2.noise_floor', positive=True)
+    _number(cfg, 'learner.m2.filter_order', positive=True, integer=True)
+    # cutoffs are fractions of the Nyquist frequency; a value >= 1 switches that filter off
+    for key in ('m1_ls.prefilter_cutoff', 'm2.prefilter_cutoff', 'm3.smooth_cutoff',
+                'ilmpc.smooth_cutoff', 'ilc.q_cutoff'):
+        _number(cfg, f'learner.{key}', positive=True)
+    _number(cfg, 'learner.ilmpc.lambda_d', nonneg=True)
+    _number(cfg, 'learner.ilc.gain')
+    _number(cfg, 'learner.ilc.q_order', positive=True, integer=True)
 
     _number(cfg, 'nmpc.substeps', positive=True, integer=True)
     _number(cfg, 'nmpc.max_iter', positive=True, integer=True)

@@ -1,0 +1,155 @@
+"""PNG figures from a campaign output folder (matplotlib Agg, no display needed).
+
+tracking.png   T, reference and Tj of selected batches (a grid)
+error_norm.png ||e||_2 per batch (the paper's Fig. 16/17)
+d_hat.png      d_hat of selected batches against the plant's true reaction heat d
+theta_hat.png  theta_hat per batch (mean, min..max band) against the plant's true theta
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use('Agg')
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .summary import load_campaign  # noqa: E402
+
+
+def _selected(batches: list[int], chosen=None) -> list[int]:
+    if chosen:
+        return [b for b in chosen if b in batches]
+    last = max(batches)
+    want = [1, 2, 6, 7, 8, last]
+    return sorted({b for b in want if b in batches})
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f'.{path.name}.tmp.png')
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)  # atomic, like the JSON
+    return path
+
+
+def plot_tracking(doc: dict, path: Path, batches=None) -> Path:
+    trajs = doc['trajectories']
+    sel = _selected(sorted(trajs), batches)
+    n = len(sel)
+    cols = min(3, n)
+    rows = int(np.ceil(n / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.0 * rows), squeeze=False,
+                             sharex=True, sharey=True)
+    for ax, b in zip(axes.flat, sel):
+        tr = trajs[b]
+        t = tr['t']
+        ax.plot(t, tr['reference'][:, 0], 'k--', lw=1.0, label='reference')
+        ax.plot(t, tr['y'][:, 0], 'C0', lw=1.0, label='T (measured)')
+        ax.step(t[:-1], tr['u'][:, 0], 'C3', where='post', lw=0.8, label='Tj')
+        err = np.linalg.norm(tr['reference'] - tr['y'])
+        ax.set_title(f'batch {b}  ||e||2={err:.2f}', fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes.flat[n:]:
+        ax.set_visible(False)
+    for ax in axes[-1]:
+        ax.set_xlabel('t [min]')
+    for ax in axes[:, 0]:
+        ax.set_ylabel('[degC]')
+    axes[0, 0].legend(fontsize=7, loc='lower right')
+    fig.suptitle(f"tracking, method {doc['method']}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_error_norm(doc: dict, path: Path) -> Path:
+    b = [e['batch'] for e in doc['batches']]
+    en = [e['error_norm'] for e in doc['batches']]
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    ax.plot(b, en, 'o-', label=doc['method'])
+    ax.set_xlabel('batch')
+    ax.set_ylabel('||e||2')
+    ax.set_yscale('log')
+    ax.set_xticks(b)
+    ax.grid(alpha=0.3, which='both')
+    ax.legend()
+    ax.set_title('tracking error per batch')
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_d_hat(doc: dict, path: Path, batches=None) -> Path:
+    trajs = doc['trajectories']
+    sel = _selected(sorted(trajs), batches)
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    for i, b in enumerate(sel):
+        tr = trajs[b]
+        t = tr['t'][:-1]
+        ax.plot(t, tr['d_hat'], color=f'C{i}', lw=1.0, label=f'd_hat batch {b}')
+        if 'd' in tr:
+            ax.plot(t, tr['d'], color=f'C{i}', lw=0.8, ls=':', label=f'd true batch {b}')
+    ax.set_xlabel('t [min]')
+    ax.set_ylabel('d [K/min]')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(f"disturbance (reaction heat), method {doc['method']}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_theta_hat(doc: dict, path: Path) -> Path:
+    entries = doc['batches']
+    b = np.array([e['batch'] for e in entries])
+    mean = np.array([e['theta_hat']['mean'] for e in entries])
+    lo = np.array([e['theta_hat']['min'] for e in entries])
+    hi = np.array([e['theta_hat']['max'] for e in entries])
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    ax.fill_between(b, lo, hi, alpha=0.25, step='mid', label='theta_hat min..max')
+    ax.plot(b, mean, 'o-', label='theta_hat mean')
+    trajs = doc['trajectories']
+    truth = [float(np.mean(trajs[x]['theta'])) if x in trajs and 'theta' in trajs[x]
+             else np.nan for x in b]
+    ax.plot(b, truth, 'k--s', ms=3, label='theta true')
+    ax.set_yscale('log')
+    ax.set_xticks(b)
+    ax.set_xlabel('batch')
+    ax.set_ylabel('theta [1/min]')
+    ax.grid(alpha=0.3, which='both')
+    ax.legend(fontsize=8)
+    ax.set_title(f"parameter, method {doc['method']}")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def make_figures(out_dir, batches=None) -> list[Path]:
+    out_dir = Path(out_dir)
+    doc = load_campaign(out_dir)
+    paths = [plot_error_norm(doc, out_dir / 'error_norm.png'),
+             plot_theta_hat(doc, out_dir / 'theta_hat.png')]
+    if doc['trajectories']:
+        paths += [plot_tracking(doc, out_dir / 'tracking.png', batches),
+                  plot_d_hat(doc, out_dir / 'd_hat.png', batches)]
+    return paths
+
+
+def compare_methods(out_dirs: dict, png) -> Path:
+    """||e||2 per batch of several campaigns (method -> output folder) on one plot."""
+    fig, ax = plt.subplots(figsize=(7.0, 4.4))
+    styles = {'nmpc': dict(color='k', ls='--', marker='s'),
+              'none': dict(color='0.5', ls=':', marker='x')}
+    for i, (method, d) in enumerate(out_dirs.items()):
+        doc = load_campaign(d, trajectories=False)
+        b = [e['batch'] for e in doc['batches']]
+        en = [e['error_norm'] for e in doc['batches']]
+        st = styles.get(method, dict(color=f'C{i}', ls='-', marker='o'))
+        ax.plot(b, en, ms=4, label=method, **st)
+    ax.set_yscale('log')
+    ax.set_xlabel('batch')
+    ax.set_ylabel('||e||2')
+    ax.grid(alpha=0.3, which='both')
+    ax.legend(fontsize=8, ncol=2)
+    ax.set_title('tracking error per batch, all methods')
+    fig.tight_layout()
+    return _save(fig, Path(png))

@@ -1,0 +1,39 @@
+"""Acceptance check of a model update before it may replace the controller's model."""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import n_samples
+from .data import LpvModel
+
+
+def model_rejection(model: LpvModel, cfg: dict, expected_batch: int | None = None) -> str:
+    """Why `model` must be refused for the next batch, or '' if it is acceptable.
+
+    Checks the batch index, the trajectories' length against the batch's sample count,
+    finite values, theta_hat inside [theta_min, theta_max], and u_ff where ILC needs it."""
+    K = n_samples(cfg)
+    ln = cfg['learner']
+    if expected_batch is not None and model.batch != expected_batch:
+        return f'model is for batch {model.batch}, expected batch {expected_batch}'
+    for name in ('theta_hat', 'd_hat'):
+        values = getattr(model, name)
+        if values.shape != (K,):
+            return f'{name} has {values.size} values, the batch has {K} samples'
+        if not np.all(np.isfinite(values)):
+            bad = int(np.flatnonzero(~np.isfinite(values))[0])
+            return f'{name} is not finite at sample {bad}'
+    lo, hi = ln['theta_min'], ln['theta_max']
+    outside = np.flatnonzero((model.theta_hat < lo) | (model.theta_hat > hi))
+    if outside.size:
+        k = int(outside[0])
+        return (f'theta_hat[{k}] = {model.theta_hat[k]:.6g} outside the bounds '
+                f'[{lo:g}, {hi:g}]')
+    if model.u_ff is not None:
+        if model.u_ff.shape != (K,):
+            return f'u_ff has {model.u_ff.size} values, the batch has {K} samples'
+        if not np.all(np.isfinite(model.u_ff)):
+            return 'u_ff is not finite'
+    elif ln['method'] == 'ilc':
+        return 'the ILC controller needs a feed-forward trajectory u_ff'
+    return ''

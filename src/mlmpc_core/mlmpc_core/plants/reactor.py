@@ -1,0 +1,143 @@
+"""Nonlinear batch reactor of Eq. 15 (Oh & Lee example), the plant of the illustrative example.
+
+    dT/dt  = -theta (T - Tj) + d,   d = -(dHV/MCp) k0 exp(-E/R / (T + 273.15)) CA^2
+    dCA/dt = -k0 exp(-E/R / (T + 273.15)) CA^2
+
+x = [T degC, CA mol/l], u = Tj degC, theta = UA/MCp (1/min), p = cfg['plant'].
+Each sample is integrated with the input held (ZOH) by a stiff implicit method with the
+analytic Jacobian, at the tolerances of the config.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from ..config import n_samples, theta_for_batch
+from ..data import Measurement
+
+KELVIN = 273.15
+
+
+def _rate_constant(T, p):
+    return p['k0'] * np.exp(-p['E_R'] / (np.asarray(T, dtype=float) + KELVIN))
+
+
+def reaction_heat(T, CA, p: dict):
+    """d = -(dHV/MCp) k0 exp(-E/R/(T+273.15)) CA^2 in K/min, element-wise over arrays."""
+    CA = np.asarray(CA, dtype=float)
+    return -p['dHV_MCp'] * _rate_constant(T, p) * CA * CA
+
+
+def reactor_rhs(t, x, u, theta, p: dict) -> np.ndarray:
+    T, CA = x[0], x[1]
+    rate = _rate_constant(T, p) * CA * CA  # mol/(l min)
+    return np.array([-theta * (T - u) - p['dHV_MCp'] * rate, -rate])
+
+
+def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
+    """d(rhs)/dx, 2x2."""
+    T, CA = x[0], x[1]
+    kT = _rate_constant(T, p)
+    tk = T + KELVIN
+    dr_dT = kT * CA * CA * p['E_R'] / (tk * tk)
+    dr_dCA = 2.0 * kT * CA
+    h = p['dHV_MCp']
+    return np.array([[-theta - h * dr_dT, -h * dr_dCA],
+                     [-dr_dT, -dr_dCA]])
+
+
+def _as_input(u) -> float:
+    arr = np.asarray(u, dtype=float).reshape(-1)
+    if arr.size != 1:
+        raise ValueError(f'reactor input must be a scalar or shape (1,), got shape {arr.shape}')
+    if not np.isfinite(arr[0]):
+        raise ValueError(f'reactor input is not finite: {arr[0]!r}')
+    return float(arr[0])
+
+
+class ReactorPlant:
+    """Batch reactor simulator: start_batch(batch) -> Measurement at k=0, step(u) -> k+1."""
+
+    nx, ny, nu = 2, 1, 1
+
+    def __init__(self, cfg: dict, method: str | None = None):
+        self.cfg = cfg
+        self.p = dict(cfg['plant'])
+        self.n_samples = n_samples(cfg)
+        self.dt = float(self.p['dt'])
+        self.seed = int(cfg['seed'])
+        self.method = method or self.p.get('ode_method', 'Radau')
+        self.batch = None
+        self.k = 0
+        self.theta = None
+        self._x_true = None
+        self._noise = None
+        self._u = None
+
+    def _measure(self) -> Measurement:
+        x = self._x_true[self.k]
+        n = self._noise[self.k]
+        T_meas = x[0] + self.p['noise_std'] * n[0]
+        CA_meas = x[1] + self.p['ca_noise_std'] * n[1]
+        return Measurement(batch=self.batch, k=self.k, t=self.k * self.dt,
+                           y=np.array([T_meas]), x=np.array([T_meas, CA_meas]))
+
+    SCENARIO_KEYS = ('theta', 'T0', 'CA0')
+
+    def start_batch(self, batch: int, **scenario) -> Measurement:
+        """Reset to the initial state and start `batch`. The scenario may override the
+        schedule's theta and the initial conditions T0 / CA0 of this batch only."""
+        batch = int(batch)
+        if batch < 1:
+            raise ValueError(f'batch index must be >= 1, got {batch}')
+        unknown = set(scenario) - set(self.SCENARIO_KEYS)
+        if unknown:
+            raise ValueError(f'unknown scenario keys {sorted(unknown)}; '
+                             f'known: {list(self.SCENARIO_KEYS)}')
+        for key, value in scenario.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not np.isfinite(value) or (key != 'T0' and value <= 0):
+                raise ValueError(f'scenario {key}={value!r} must be a finite number'
+                                 + ('' if key == 'T0' else ' > 0'))
+        K = self.n_samples
+        self.batch = batch
+        self.k = 0
+        self.theta = float(scenario.get('theta', theta_for_batch(self.cfg, batch)))
+        # all noise of the batch drawn up front in one fixed order (row k: T, CA), so a
+        # separate process with the same seed and batch sees exactly the same numbers
+        rng = np.random.default_rng([self.seed, batch])
+        self._noise = rng.standard_normal((K + 1, 2))
+        self._x_true = np.full((K + 1, 2), np.nan)
+        self._x_true[0] = [scenario.get('T0', self.p['T0']), scenario.get('CA0', self.p['CA0'])]
+        self._u = np.full(K, np.nan)
+        return self._measure()
+
+    def step(self, u) -> Measurement:
+        if self.batch is None:
+            raise RuntimeError('step() before start_batch()')
+        if self.k >= self.n_samples:
+            raise RuntimeError(f'batch {self.batch} already has all {self.n_samples} samples')
+        tj = _as_input(u)
+        p, theta = self.p, self.theta
+        sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k], method=self.method,
+                        jac=reactor_jacobian, args=(tj, theta, p),
+                        rtol=p['rtol'], atol=p['atol'])
+        if not sol.success:
+            raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
+                               f'{self.k}: {sol.message}')
+        self._u[self.k] = tj
+        self.k += 1
+        self._x_true[self.k] = sol.y[:, -1]
+        return self._measure()
+
+    def truth(self, batch: int) -> dict:
+        """True theta, true reaction heat d at each sample start and noise-free states of
+        the last simulated batch (samples not simulated yet are NaN). Figures only."""
+        if batch != self.batch:
+            raise ValueError(f'truth is kept for the last simulated batch {self.batch}, '
+                             f'not batch {batch}')
+        x = self._x_true.copy()
+        return {'theta': float(self.theta),
+                'd': reaction_heat(x[:-1, 0], x[:-1, 1], self.p),
+                'x': x,
+                'u': self._u.copy()}

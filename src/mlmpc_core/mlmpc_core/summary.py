@@ -1,0 +1,154 @@
+"""Campaign outputs: `summary.json` (one entry per batch) and `trajectories/batch_NNN.npz`.
+
+Every file is written to a temporary name in the same folder and then `os.replace`d,
+so a crash leaves either the previous complete file or the new one, never half a file.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .data import BatchData, ControlResult, LpvModel
+
+SUMMARY = 'summary.json'
+TRAJ_DIR = 'trajectories'
+
+
+def _pct(values) -> dict:
+    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if a.size == 0:
+        return {'median': None, 'p99': None}
+    return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99))}
+
+
+def control_stats(results: list[ControlResult]) -> dict:
+    """qp_solve_us {median, p99} and fallback_count of one batch, from its ControlResults
+    (independent of how a controller's own stats() accumulates)."""
+    return {'qp_solve_us': _pct([r.solve_us for r in results]),
+            'fallback_count': int(sum(bool(r.fallback) for r in results))}
+
+
+def _stats(arr) -> dict:
+    a = np.asarray(arr, dtype=float).reshape(-1)
+    return {'mean': float(np.mean(a)), 'min': float(np.min(a)), 'max': float(np.max(a)),
+            'first': float(a[0]), 'last': float(a[-1])}
+
+
+def batch_entry(data: BatchData, model: LpvModel, ctrl_stats: dict, method: str,
+                extra: dict | None = None) -> dict:
+    """The summary.json entry of one finished batch; the ROS campaign builds the same."""
+    entry = {
+        'batch': int(data.batch),
+        'method': method,
+        'error_norm': data.error_norm(),
+        'samples': int(data.n_samples),
+        'qp_solve_us': dict(ctrl_stats.get('qp_solve_us', {'median': None, 'p99': None})),
+        'fallback_count': int(ctrl_stats.get('fallback_count', 0)),
+        'theta_hat': _stats(model.theta_hat),
+        'd_hat': _stats(model.d_hat),
+        'theta_known': bool(model.theta_known),
+    }
+    if extra:
+        entry.update(_jsonable(extra))
+    return entry
+
+
+def _jsonable(obj):
+    """numpy scalars/arrays and int-keyed dicts -> plain JSON types; NaN/inf -> None."""
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    return obj
+
+
+def _atomic_write_bytes(path: Path, writer) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
+    try:
+        with os.fdopen(fd, 'wb') as fh:
+            writer(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_summary(out_dir, cfg: dict, method: str, entries: list[dict], extra: dict | None = None):
+    doc = {'method': method, 'config': _jsonable(cfg), 'batches': _jsonable(entries)}
+    if extra:
+        doc.update(_jsonable(extra))
+    text = json.dumps(doc, indent=1, allow_nan=False).encode()
+    _atomic_write_bytes(Path(out_dir) / SUMMARY, lambda fh: fh.write(text))
+
+
+def trajectory_path(out_dir, batch: int) -> Path:
+    return Path(out_dir) / TRAJ_DIR / f'batch_{int(batch):03d}.npz'
+
+
+def write_trajectory(out_dir, data: BatchData, model: LpvModel, results: list[ControlResult],
+                     truth: dict | None = None) -> Path:
+    """t, y, x, u, reference, theta_hat, d_hat (+ u_ff), per-sample solve_us / fallback,
+    and the plant truth theta, d (figures only)."""
+    arrays = {
+        'batch': np.int64(data.batch), 'dt': np.float64(data.dt),
+        't': np.asarray(data.t, float), 'y': np.asarray(data.y, float),
+        'x': np.asarray(data.x, float), 'u': np.asarray(data.u, float),
+        'reference': np.asarray(data.reference, float),
+        'theta_hat': np.asarray(model.theta_hat, float), 'd_hat': np.asarray(model.d_hat, float),
+        'theta_known': np.bool_(model.theta_known),
+        'solve_us': np.array([r.solve_us for r in results], float),
+        'fallback': np.array([bool(r.fallback) for r in results], bool),
+    }
+    if model.u_ff is not None:
+        arrays['u_ff'] = np.asarray(model.u_ff, float)
+    if truth:
+        K = data.n_samples
+        arrays['theta'] = np.broadcast_to(np.asarray(truth['theta'], float), (K,)).copy()
+        if truth.get('d') is not None:
+            arrays['d'] = np.asarray(truth['d'], float)
+        if truth.get('x') is not None:
+            arrays['x_true'] = np.asarray(truth['x'], float)
+    path = trajectory_path(out_dir, data.batch)
+    _atomic_write_bytes(path, lambda fh: np.savez_compressed(fh, **arrays))
+    return path
+
+
+def load_trajectory(out_dir, batch: int) -> dict:
+    with np.load(trajectory_path(out_dir, batch)) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+def load_campaign(out_dir, trajectories: bool = True) -> dict:
+    """{'method', 'config', 'batches': [entries], 'trajectories': {batch: arrays}}."""
+    out_dir = Path(out_dir)
+    doc = json.loads((out_dir / SUMMARY).read_text())
+    doc['trajectories'] = {}
+    if trajectories:
+        for entry in doc['batches']:
+            path = trajectory_path(out_dir, entry['batch'])
+            if path.is_file():
+                doc['trajectories'][entry['batch']] = load_trajectory(out_dir, entry['batch'])
+    return doc
+
+
+def error_norms(doc: dict) -> list[float]:
+    return [e['error_norm'] for e in doc['batches']]

@@ -1,0 +1,29 @@
+"""QoS profiles of the graph, one per kind of traffic.
+
+- SAMPLE: measurements and inputs. Reliable (the lockstep plant waits for every input and
+  the learner must record every sample), volatile (a sample is only meaningful now), keep
+  last 1000: more than one batch of samples, so a reader that falls behind by less than a
+  batch loses nothing while memory stays bounded.
+- EVENT: batch life-cycle and model messages. Reliable and transient-local, so a node that
+  joins late still sees the last events.
+- CLOCK: /clock as rclpy's TimeSource subscribes to it (best effort, depth 1); the plant
+  publishes reliable, which matches both best-effort and reliable readers.
+"""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+SAMPLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.VOLATILE)
+EVENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
+                   reliability=ReliabilityPolicy.RELIABLE,
+                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CLOCK_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+
+def describe(profile: QoSProfile) -> dict:
+    """Plain description for the MCAP channel metadata (offered_qos_profiles)."""
+    return {'history': profile.history.name.lower(), 'depth': int(profile.depth),
+            'reliability': profile.reliability.name.lower(),
+            'durability': profile.durability.name.lower()}

@@ -1,0 +1,329 @@
+"""The node graph on the real middleware: plant, MPC and learner in separate processes.
+
+Short batches (8 min = 40 samples) keep the suite fast; everything else is the default
+reactor campaign.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip('rclpy')
+from rclpy.node import Node  # noqa: E402
+
+from mlmpc_core.campaign import run_offline  # noqa: E402
+from mlmpc_core.config import load_config  # noqa: E402
+from mlmpc_core.controllers import make_learner  # noqa: E402
+from mlmpc_core.summary import load_campaign  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
+SHORT = ['batches=3', 'plant.batch_minutes=8.0', 'output.figures=false']
+K_SHORT = 40
+
+
+def run_campaign(out: Path, *overrides: str, timeout=240) -> subprocess.CompletedProcess:
+    argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out)]
+    for o in (*SHORT, *overrides):
+        argv += ['--set', o]
+    return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope='module')
+def m1_campaign(tmp_path_factory):
+    out = tmp_path_factory.mktemp('ros_m1')
+    proc = run_campaign(out, 'learner.method=m1')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out, proc
+
+
+def test_campaign_completes_with_progress(m1_campaign):
+    out, proc = m1_campaign
+    doc = load_campaign(out)
+    assert [e['batch'] for e in doc['batches']] == [1, 2, 3]
+    assert 'batch 3/3' in proc.stdout
+    for e in doc['batches']:
+        assert e['samples'] == K_SHORT
+        assert e['missed_samples'] == 0
+        assert e['loop_latency_ms']['count'] == K_SHORT
+        assert 0 < e['loop_latency_ms']['median'] <= e['loop_latency_ms']['p99']
+    assert sorted(p.name for p in out.glob('batch_*.mcap')) == \
+        ['batch_001.mcap', 'batch_002.mcap', 'batch_003.mcap']
+    assert not list(out.glob('*.tmp'))
+
+
+def _rosbags_read(path: Path) -> dict:
+    from rosbags.highlevel import AnyReader
+    topics: dict = {}
+    with AnyReader([path]) as reader:
+        for conn, _, raw in reader.messages():
+            topics.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    return topics
+
+
+def test_each_log_holds_every_sample_once(m1_campaign):
+    """Opened by two independent readers (rosbags, mcap's own), one measurement per
+    sample k = 0..K, one input per sample k = 0..K-1, and the model update."""
+    from mcap.reader import make_reader
+    out, _ = m1_campaign
+    for batch in (1, 2, 3):
+        path = out / f'batch_{batch:03d}.mcap'
+        topics = _rosbags_read(path)
+        assert [m.sample for m in topics['/plant/measurement']] == list(range(K_SHORT + 1))
+        assert [m.sample for m in topics['/mpc/control_input']] == list(range(K_SHORT))
+        assert all(m.batch == batch for m in topics['/plant/measurement'])
+        models = topics['/learner/model']
+        assert [m.batch for m in models] == [batch]
+        assert len(models[0].theta_hat) == K_SHORT
+        with open(path, 'rb') as fh:
+            summary = make_reader(fh).get_summary()
+        counts = {summary.channels[c].topic: n
+                  for c, n in summary.statistics.channel_message_counts.items()}
+        assert counts['/plant/measurement'] == K_SHORT + 1
+        assert counts['/mpc/control_input'] == K_SHORT
+        assert summary.schemas and all(s.encoding == 'ros2msg' for s in summary.schemas.values())
+        assert all('offered_qos_profiles' in ch.metadata for ch in summary.channels.values())
+        assert 'rosbag2' in {m.name for m in summary.metadata_indexes}
+
+
+def test_learner_estimate_from_file_equals_in_memory(m1_campaign):
+    """The model pushed for batch 2 (recorded in batch 2's log) equals the estimator run
+    here on batch 1's data as rosbags reads it."""
+    from mlmpc_core.campaign import batch_data
+    from mlmpc_core.data import ControlResult, Measurement
+    from mlmpc_core.reference import reference_trajectory
+    out, _ = m1_campaign
+    cfg = load_config(out / 'config.yaml')
+    b1 = _rosbags_read(out / 'batch_001.mcap')
+    meas = [Measurement(batch=m.batch, k=m.sample, t=m.t, y=np.array(m.y), x=np.array(m.x))
+            for m in b1['/plant/measurement']]
+    inputs = [np.array(m.u) for m in b1['/mpc/control_input']]
+    data = batch_data(1, cfg['plant']['dt'], meas, inputs, reference_trajectory(cfg))
+    learner = make_learner(cfg)
+    model1 = learner.initial_model()
+    pushed1 = b1['/learner/model'][0]
+    np.testing.assert_array_equal(np.array(pushed1.theta_hat), model1.theta_hat)
+    expected = learner.update(data, model1)
+    pushed2 = _rosbags_read(out / 'batch_002.mcap')['/learner/model'][0]
+    assert pushed2.batch == 2
+    np.testing.assert_allclose(np.array(pushed2.theta_hat), expected.theta_hat, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(np.array(pushed2.d_hat), expected.d_hat, rtol=1e-12, atol=1e-15)
+    assert pushed2.theta_known == expected.theta_known
+
+
+def test_lockstep_parity_with_offline(m1_campaign, tmp_path):
+    out, _ = m1_campaign
+    cfg = load_config(out / 'config.yaml')
+    offline = run_offline(cfg, tmp_path / 'offline')
+    ros = load_campaign(out, trajectories=False)['batches']
+    assert len(offline) == len(ros) == 3
+    for a, b in zip(offline, ros):
+        assert math.isclose(a['error_norm'], b['error_norm'], rel_tol=1e-9), (a, b)
+
+
+# --- bad input through the real service and topic ------------------------------------------
+
+@pytest.fixture
+def graph_without_learner(tmp_path):
+    """Plant and MPC nodes only; this test process plays the learner."""
+    from mlmpc_bringup.campaign import node_argv, write_config
+    from mlmpc_bringup.processes import Children
+    cfg = load_config(None, ['plant.batch_minutes=8.0', 'learner.method=m1'])
+    config_file = write_config(cfg, tmp_path)
+    rclpy.init()
+    node = Node('bad_input_test')
+    with Children(tmp_path / 'logs') as children:
+        # no learner here: the MPC is the measurement's one reader
+        params = {'plant': {'min_measurement_subscribers': 1}}
+        for name in ('plant', 'mpc'):
+            children.start(name, node_argv(name, config_file, tmp_path, params))
+        yield cfg, node, children
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+def _call(node, client, request, timeout=20.0):
+    assert client.wait_for_service(timeout_sec=timeout)
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not future.done() and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    assert future.done(), 'service call timed out'
+    return future.result()
+
+
+def test_bad_model_updates_are_rejected_and_old_model_runs(graph_without_learner):
+    from mlmpc_interfaces.msg import ControlInput, ModelUpdate
+    from mlmpc_interfaces.srv import GetStatus, StartBatch, UpdateModel
+    from mlmpc_ros import names, qos
+    cfg, node, children = graph_without_learner
+    update = node.create_client(UpdateModel, names.UPDATE_MODEL)
+    K = K_SHORT
+    good = dict(batch=1, theta_hat=[0.5] * K, d_hat=[0.0] * K, method='m1')
+    cases = {
+        'wrong length': (dict(good, theta_hat=[0.5] * (K - 1)), 'theta_hat has 39 values'),
+        'NaN': (dict(good, d_hat=[0.0] * 5 + [float('nan')] + [0.0] * (K - 6)),
+                'd_hat is not finite at sample 5'),
+        'theta out of bounds': (dict(good, theta_hat=[0.5] * 10 + [99.0] + [0.5] * (K - 11)),
+                                'theta_hat[10] = 99 outside the bounds'),
+        'wrong batch': (dict(good, batch=4), 'model is for batch 4, expected batch 1'),
+    }
+    for name, (fields, reason) in cases.items():
+        res = _call(node, update, UpdateModel.Request(model=ModelUpdate(**fields)))
+        assert not res.accepted, name
+        assert reason in res.reason, (name, res.reason)
+        assert res.pending_batch == 0, name
+
+    inputs = []
+    node.create_subscription(ControlInput, names.CONTROL_INPUT, inputs.append, qos.SAMPLE)
+    start = node.create_client(StartBatch, names.START_BATCH)
+    deadline = time.monotonic() + 20
+    res = _call(node, start, StartBatch.Request(batch=1, scenario_json=''))
+    while res.reason.startswith('waiting') and time.monotonic() < deadline:
+        time.sleep(0.1)  # the plant starts only once the MPC hears its measurements
+        res = _call(node, start, StartBatch.Request(batch=1, scenario_json=''))
+    assert res.accepted and res.n_samples == K, res.reason
+    deadline = time.monotonic() + 60
+    while len(inputs) < K and time.monotonic() < deadline:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        children.check_alive()
+    assert len(inputs) == K
+    status = _call(node, node.create_client(GetStatus, names.status_service('mpc')),
+                   GetStatus.Request())
+    detail = json.loads(status.detail_json)
+    # the batch ran on the initial model: none of the rejected updates reached it
+    assert detail['model_batch'] == 1
+    assert detail['theta_hat_mean'] == cfg['learner']['theta_hat0']
+    assert detail['rejected_updates'] == 4
+
+
+def test_non_finite_measurement_never_reaches_the_qp(tmp_path):
+    """This process plays the plant: a NaN measurement gets the held last input back,
+    flagged as fallback, and is counted by the MPC."""
+    from mlmpc_bringup.campaign import node_argv, write_config
+    from mlmpc_bringup.processes import Children
+    from mlmpc_interfaces.msg import ControlInput, Measurement
+    from mlmpc_interfaces.srv import GetStatus
+    from mlmpc_ros import names, qos
+    cfg = load_config(None, ['plant.batch_minutes=8.0'])
+    config_file = write_config(cfg, tmp_path)
+    rclpy.init()
+    node = Node('fake_plant')
+    try:
+        with Children(tmp_path / 'logs') as children:
+            children.start('mpc', node_argv('mpc', config_file, tmp_path, {}))
+            pub = node.create_publisher(Measurement, names.MEASUREMENT, qos.SAMPLE)
+            inputs = []
+            node.create_subscription(ControlInput, names.CONTROL_INPUT, inputs.append, qos.SAMPLE)
+            deadline = time.monotonic() + 20
+            while (pub.get_subscription_count() == 0
+                   or node.count_publishers(names.CONTROL_INPUT) == 0) \
+                    and time.monotonic() < deadline:
+                rclpy.spin_once(node, timeout_sec=0.05)
+            samples = [[20.0], [float('nan')], [20.1, 5.0], [20.2]]
+            for k, y in enumerate(samples):
+                pub.publish(Measurement(batch=1, sample=k, t=0.2 * k, y=y, x=y + [0.9]))
+                deadline = time.monotonic() + 10
+                while len(inputs) <= k and time.monotonic() < deadline:
+                    rclpy.spin_once(node, timeout_sec=0.05)
+                children.check_alive()
+            assert [m.sample for m in inputs] == [0, 1, 2, 3]
+            assert not inputs[0].fallback and not inputs[3].fallback
+            for bad in (1, 2):  # NaN, then a wrongly shaped output vector
+                assert inputs[bad].fallback and inputs[bad].status.startswith('fallback')
+                assert inputs[bad].u == inputs[bad - 1].u
+            status = _call(node, node.create_client(GetStatus, names.status_service('mpc')),
+                           GetStatus.Request())
+            assert status.rejected_measurements == 2
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
+# --- failures of the graph itself ------------------------------------------------------------
+
+def _start_launcher(out: Path, *overrides: str) -> subprocess.Popen:
+    argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out), '--set', 'batches=50',
+            '--set', 'plant.batch_minutes=8.0', '--set', 'output.figures=false']
+    for o in overrides:
+        argv += ['--set', o]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for_logs(out: Path, n: int, proc, timeout=120):
+    deadline = time.monotonic() + timeout
+    while len(list(out.glob('batch_*.mcap'))) < n and time.monotonic() < deadline:
+        assert proc.poll() is None, proc.stdout.read()
+        time.sleep(0.1)
+    assert len(list(out.glob('batch_*.mcap'))) >= n
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0): look at its state
+    try:
+        return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
+    except FileNotFoundError:
+        return False
+
+
+def _end_launcher(proc: subprocess.Popen, out: Path) -> None:
+    """If a test failed with its launcher still up, end the launcher and then its nodes
+    by their PIDs, so no node of this run outlives it."""
+    if proc.poll() is None:
+        proc.kill()
+        proc.wait(10)
+    pids_file = out / 'logs' / 'pids.json'
+    if pids_file.exists():
+        for pid in json.loads(pids_file.read_text()).values():
+            if _pid_alive(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+def _assert_readable(out: Path):
+    for path in out.glob('batch_*.mcap'):
+        topics = _rosbags_read(path)
+        assert len(topics['/plant/measurement']) == K_SHORT + 1, path
+
+
+def test_ctrl_c_stops_every_node_and_keeps_finished_logs(tmp_path):
+    proc = _start_launcher(tmp_path)
+    try:
+        _wait_for_logs(tmp_path, 2, proc)
+        pids = json.loads((tmp_path / 'logs' / 'pids.json').read_text())
+        proc.send_signal(signal.SIGINT)
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        _end_launcher(proc, tmp_path)
+    assert proc.returncode != 0
+    assert 'interrupted' in output
+    assert set(pids) == {'plant', 'mpc', 'learner'}
+    assert not [n for n, pid in pids.items() if _pid_alive(pid)]
+    _assert_readable(tmp_path)
+
+
+def test_node_crash_ends_the_campaign_with_a_clear_message(tmp_path):
+    proc = _start_launcher(tmp_path)
+    try:
+        _wait_for_logs(tmp_path, 1, proc)
+        pids = json.loads((tmp_path / 'logs' / 'pids.json').read_text())
+        os.kill(pids['mpc'], signal.SIGKILL)
+        output, _ = proc.communicate(timeout=60)
+    finally:
+        _end_launcher(proc, tmp_path)
+    assert proc.returncode != 0
+    assert "node 'mpc'" in output and 'exited' in output
+    assert not [n for n, pid in pids.items() if _pid_alive(pid)]
+    _assert_readable(tmp_path)
