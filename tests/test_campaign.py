@@ -1,6 +1,7 @@
 """The offline batch loop and its outputs: summary.json, trajectories/*.npz, PNGs;
 reproducibility (same seed, same numbers); the exact-model NMPC against independent checks."""
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -170,12 +171,13 @@ def test_run_campaign_script(tmp_path):
 
 
 def test_ros_mode_without_workspace_exits_2(tmp_path):
+    """Without the built workspace on PYTHONPATH, ROS mode says what to do and exits 2."""
+    env = {k: v for k, v in os.environ.items() if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
     proc = subprocess.run([sys.executable, str(REPO / 'scripts' / 'run_campaign.py'),
                            '--set', 'batches=1', '--out', str(tmp_path / 'o')],
-                          capture_output=True, text=True, timeout=120)
-    if proc.returncode != 2:
-        pytest.skip('ROS campaign available here')
-    assert 'ROS mode needs the built workspace (scripts/setup.sh)' in proc.stderr
+                          capture_output=True, text=True, timeout=120, env=env)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'ROS mode needs the built workspace: run scripts/setup.sh' in proc.stderr
 
 
 def test_compare_methods_script(tmp_path):

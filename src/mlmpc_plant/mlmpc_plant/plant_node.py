@@ -141,9 +141,11 @@ class PlantNode(Node):
 
     def _publish(self, m) -> None:
         t = self._sim_seconds(m.k)
-        self.pub_clock.publish(Clock(clock=stamp(t)))
+        msg = measurement_to_msg(m, t)
         self.published_at = time.perf_counter()
-        self.pub_meas.publish(measurement_to_msg(m, t))
+        self.pub_meas.publish(msg)
+        # /clock after the measurement: the MPC's executor then takes the sample first
+        self.pub_clock.publish(Clock(clock=msg.header.stamp))
 
     def _event(self, kind: int, detail: str, missed: int = 0) -> None:
         ev = BatchEvent(batch=self.batch, event=kind, n_samples=self.K,
@@ -167,6 +169,7 @@ class PlantNode(Node):
             self.timer = None
         truth = self.plant.truth(self.batch)
         detail = {'loop_latency_ms': latency_stats(self.latencies_ms),
+                  'loop_latency_samples_ms': self.latencies_ms,
                   'missed_samples': self.missed, 'rejected_inputs': self.rejected_inputs,
                   'stale_inputs': self.stale_inputs,
                   'truth': {'theta': truth['theta'], 'd': np.asarray(truth['d']).tolist()}}
