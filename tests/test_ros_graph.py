@@ -32,9 +32,13 @@ K_SHORT = 40
 
 
 def run_campaign(out: Path, *overrides: str, timeout=240) -> subprocess.CompletedProcess:
+    """run_campaign.py with SHORT and `overrides` (key=value, or options starting '--')."""
     argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out)]
-    for o in (*SHORT, *overrides):
+    for o in SHORT:
         argv += ['--set', o]
+    options = iter(overrides)
+    for o in options:
+        argv += [o, next(options)] if o.startswith('--') else ['--set', o]
     return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
 
 
@@ -128,6 +132,23 @@ def test_lockstep_parity_with_offline(m1_campaign, tmp_path):
     assert len(offline) == len(ros) == 3
     for a, b in zip(offline, ros):
         assert math.isclose(a['error_norm'], b['error_norm'], rel_tol=1e-9), (a, b)
+
+
+def test_realtime_mode_runs_on_the_wall_clock(tmp_path):
+    """Real-time timing: the plant advances every dt / rate_factor of wall time whatever
+    the MPC does; every sample either got its input in time or is counted as missed."""
+    t0 = time.monotonic()
+    proc = run_campaign(tmp_path, 'batches=2', '--timing', 'realtime', '--rate-factor', '600',
+                        timeout=120)
+    wall = time.monotonic() - t0
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    doc = load_campaign(tmp_path, trajectories=False)
+    for e in doc['batches']:
+        assert e['loop_latency_ms']['count'] + e['missed_samples'] == K_SHORT, e
+    # 2 batches x 40 samples x 12 s / 600 = 1.6 s of plant time at least
+    assert wall > 1.6
+    topics = _rosbags_read(tmp_path / 'batch_002.mcap')
+    assert [m.sample for m in topics['/plant/measurement']] == list(range(K_SHORT + 1))
 
 
 # --- bad input through the real service and topic ------------------------------------------
