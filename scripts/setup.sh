@@ -41,8 +41,6 @@ MLMPC_ENV_NO_WORKSPACE=1 source "$ROOT/scripts/env.sh"
 lock_hash=$(hash_of "$ROOT/requirements.lock")
 if [ "$(cat "$STAMPS/lock" 2>/dev/null)" != "$lock_hash" ]; then
   step "installing pinned wheels (requirements.lock)"
-  "$VENV/bin/python" -m pip install --disable-pip-version-check -q --upgrade pip \
-    || fail wheels "upgrading pip in the venv failed"
   "$VENV/bin/python" -m pip install --disable-pip-version-check -q -r "$ROOT/requirements.lock" \
     || fail wheels "pip install -r requirements.lock failed (network to PyPI? see pip's message above)"
   echo "$lock_hash" > "$STAMPS/lock"
