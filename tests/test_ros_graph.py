@@ -85,6 +85,7 @@ def test_each_log_holds_every_sample_once(m1_campaign):
         assert [m.sample for m in topics['/plant/measurement']] == list(range(K_SHORT + 1))
         assert [m.sample for m in topics['/mpc/control_input']] == list(range(K_SHORT))
         assert all(m.batch == batch for m in topics['/plant/measurement'])
+        assert len(topics['/clock']) == K_SHORT + 1  # one tick per sample, none lost
         models = topics['/learner/model']
         assert [m.batch for m in models] == [batch]
         assert len(models[0].theta_hat) == K_SHORT

@@ -32,13 +32,19 @@ from mcap.writer import CompressionType, Writer
 from mcap_ros2.decoder import DecoderFactory
 
 __all__ = [
-    'BatchLogError', 'BatchLogWriter', 'message_definition', 'qos_metadata',
-    'qos_profile_dict', 'read_batch_log', 'type_hash', 'METADATA_VERSION',
+    'BatchLogError', 'BatchLogWriter', 'message_definition', 'parse_qos_metadata',
+    'qos_metadata', 'qos_profile_dict', 'read_batch_log', 'type_hash', 'METADATA_VERSION',
+    'DEFAULT_CHUNK_SIZE',
 ]
 
 METADATA_VERSION = 9          # rosbag2_storage BagMetadata::version in Jazzy
 LIBRARY = 'mlmpc_learner.batch_log (mcap-python {})'.format(getattr(mcap, '__version__', '?'))
 _MCAP_MAGIC = b'\x89MCAP0\r\n'
+# Uncompressed bytes per chunk. A writer killed mid-batch loses at most the chunk in
+# progress, so keep it small: 8 KiB is ~23 samples of the reactor graph (~350 B a
+# sample); a 400-sample batch is 16 chunks, 4.5 % larger than one 256 KiB chunk and as
+# fast to write (measured: docs/DESIGN.md, "Batch logs").
+DEFAULT_CHUNK_SIZE = 8 * 1024
 _DELIMITER = '=' * 80 + '\n'
 
 # rosbag2_cpp's list; 'wstring' added because rosidl accepts it and it is never a package type.
@@ -294,6 +300,22 @@ def _profiles(qos):
     return [qos_profile_dict(qos)]
 
 
+def parse_qos_metadata(text) -> list:
+    """The profiles of an ``offered_qos_profiles`` string (rosbag2 YAML, v9 names or older
+    rmw ints) as :func:`qos_profile_dict` dicts; '' or a missing entry gives ``[]``."""
+    if not text:
+        return []
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ValueError(f'offered_qos_profiles is not YAML ({exc})') from None
+    if isinstance(data, dict):
+        data = [data]
+    if not isinstance(data, list) or not all(isinstance(p, dict) for p in data):
+        raise ValueError(f'offered_qos_profiles: want a list of profiles, got {text[:60]!r}')
+    return [qos_profile_dict(p) for p in data]
+
+
 def qos_metadata(qos) -> str:
     """The ``offered_qos_profiles`` channel-metadata string rosbag2 Jazzy writes.
 
@@ -322,6 +344,26 @@ def _compression(name):
     raise BatchLogError(f'unknown MCAP chunk compression {name!r} (none, zstd, lz4)')
 
 
+class _ChunkFlushingFile:
+    """The log file as mcap's Writer sees it: every write (the header, a finished chunk
+    with its message indexes, the summary) is passed to the OS at once, so a writer that
+    is killed leaves every finished chunk on disk. One flush per chunk: cheap."""
+
+    def __init__(self, raw):
+        self.raw = raw
+
+    def write(self, data):
+        n = self.raw.write(data)
+        self.raw.flush()
+        return n
+
+    def tell(self):
+        return self.raw.tell()
+
+    def flush(self):
+        self.raw.flush()
+
+
 class BatchLogWriter:
     """Writes one batch to ``<path>.tmp``; ``close()`` finishes it and renames it to ``path``.
 
@@ -330,7 +372,7 @@ class BatchLogWriter:
     """
 
     def __init__(self, path, *, batch: int, custom_data=None, compression='zstd',
-                 chunk_size=256 * 1024, ros_distro=None):
+                 chunk_size=DEFAULT_CHUNK_SIZE, ros_distro=None):
         self.path = Path(path)
         self.tmp_path = self.path.with_name(self.path.name + '.tmp')
         self.batch = int(batch)
@@ -351,7 +393,7 @@ class BatchLogWriter:
         except OSError as exc:
             raise BatchLogError(f'{self.tmp_path}: cannot create batch log ({exc})') from None
         try:
-            self._writer = Writer(self._file, chunk_size=int(chunk_size),
+            self._writer = Writer(_ChunkFlushingFile(self._file), chunk_size=int(chunk_size),
                                   compression=_compression(compression))
             self._writer.start(profile='ros2', library=LIBRARY)
         except Exception:
@@ -381,10 +423,13 @@ class BatchLogWriter:
         if self._state != 'open':
             raise BatchLogError(f'{self.path}: batch log is already {self._state}')
 
-    def add_topic(self, topic: str, type_name: str, qos=None) -> int:
+    def add_topic(self, topic: str, type_name: str, qos=None, *, definition=None,
+                  type_hash_str=None) -> int:
         """Register ``topic`` of ``type_name`` ('pkg/msg/Name') with its offered QoS.
 
         ``qos``: one profile or a list (see :func:`qos_profile_dict`); None = defaults.
+        ``definition`` / ``type_hash_str``: the schema text and RIHS01 hash to store instead
+        of the installed ones (a salvaged log keeps its original schema).
         Returns the channel id. Registering the same topic again with the same type and
         QoS is a no-op; with a different one it is an error.
         """
@@ -402,11 +447,11 @@ class BatchLogWriter:
                 return known['channel']
             schema_id = self._schemas.get(type_name)
             if schema_id is None:
+                text = message_definition(type_name) if definition is None else definition
                 schema_id = self._writer.register_schema(
-                    name=type_name, encoding='ros2msg',
-                    data=message_definition(type_name).encode('utf-8'))
+                    name=type_name, encoding='ros2msg', data=text.encode('utf-8'))
                 self._schemas[type_name] = schema_id
-            digest = type_hash(type_name)
+            digest = type_hash(type_name) if type_hash_str is None else type_hash_str
             channel = self._writer.register_channel(
                 topic=topic, message_encoding='cdr', schema_id=schema_id,
                 metadata={'offered_qos_profiles': _dump_yaml(profiles),

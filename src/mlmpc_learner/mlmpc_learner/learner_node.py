@@ -5,6 +5,13 @@ model for the next batch to the MPC, and starts the next batch.
 It is also the campaign's batch supervisor: a batch is started only after the MPC has
 accepted the model for it, or the learner has explicitly kept the old one (estimator
 failed, or the MPC rejected the update). Campaign progress goes out on /learner/events.
+
+With `supervise: false` it is a passive learner (for a replay of recorded logs): it opens
+a batch's log when the first message of that batch arrives, and at the batch's END
+estimates from the file exactly as live, with the model the batch ran on as recorded
+(/learner/model of that batch). It writes model_batch_NNN.json (the model for batch NNN),
+publishes it on /learner/model and its END on /learner/events, both with header.frame_id
+PASSIVE_FRAME (which it never records itself), and never calls the plant or the MPC.
 """
 from __future__ import annotations
 
@@ -22,12 +29,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from mlmpc_core.campaign import CampaignRecorder, batch_data
 from mlmpc_core.config import n_samples
 from mlmpc_core.controllers import make_learner
-from mlmpc_core.reference import reference_trajectory
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetStatus, StartBatch, UpdateModel
 from mlmpc_learner.batch_log import BatchLogWriter, read_batch_log
+from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_log, \
+    write_estimates
 from mlmpc_ros import names, qos
-from mlmpc_ros.convert import control_from_msg, measurement_from_msg, model_to_msg, stamp_ns
+from mlmpc_ros.convert import model_to_msg, stamp_ns
 from mlmpc_ros.params import declare_config, validator
 from mlmpc_ros.spin import run_node
 
@@ -46,26 +54,6 @@ def batch_log_path(out_dir: Path, batch: int) -> Path:
     return Path(out_dir) / f'batch_{batch:03d}.mcap'
 
 
-def batch_from_log(log: dict, cfg: dict, batch: int):
-    """BatchData, ControlResults and the plant's END detail of one batch, from its MCAP."""
-    meas = sorted((msg for _, _, msg in log['topics'][names.MEASUREMENT]['messages']
-                   if msg.batch == batch), key=lambda m: m.sample)
-    inputs = sorted((msg for _, _, msg in log['topics'][names.CONTROL_INPUT]['messages']
-                     if msg.batch == batch), key=lambda m: m.sample)
-    K = n_samples(cfg)
-    if [m.sample for m in meas] != list(range(K + 1)) or \
-            [m.sample for m in inputs] != list(range(K)):
-        raise ValueError(f'batch {batch} log is incomplete: {len(meas)} measurements '
-                         f'(need {K + 1}), {len(inputs)} inputs (need {K})')
-    results = [control_from_msg(m) for m in inputs]
-    data = batch_data(batch, cfg['plant']['dt'], [measurement_from_msg(m) for m in meas],
-                      [r.u for r in results], reference_trajectory(cfg))
-    ends = [msg for _, _, msg in log['topics'].get(names.BATCH_EVENT, {}).get('messages', [])
-            if msg.batch == batch and msg.event == BatchEvent.END]
-    end_detail = json.loads(ends[-1].detail_json) if ends else {}
-    return data, results, end_detail
-
-
 class LearnerNode(Node):
     def __init__(self):
         super().__init__('learner')
@@ -79,10 +67,17 @@ class LearnerNode(Node):
         self.declare_parameter('service_timeout_s', 30.0, ParameterDescriptor(
             type=ParameterType.PARAMETER_DOUBLE,
             description='wall seconds to wait for the plant and MPC services'))
+        self.declare_parameter('supervise', True, ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL, read_only=True,
+            description='true: run the campaign (push models, start batches); false: '
+                        'passive, record and re-estimate what the graph (a replay) says'))
         checks = {'end_timeout_s': (lambda v: v > 0, 'must be > 0'),
                   'service_timeout_s': (lambda v: v > 0, 'must be > 0')}
         self.add_on_set_parameters_callback(validator(checks))
         out = self.get_parameter('out_dir').value
+        self.supervise = self.get_parameter('supervise').value
+        if not isinstance(self.supervise, bool):
+            raise SystemExit('learner: parameter supervise must be true or false')
         if not out:
             raise SystemExit('learner: parameter out_dir is required')
         self.out_dir = Path(out)
@@ -94,11 +89,12 @@ class LearnerNode(Node):
         self.estimator = make_learner(self.cfg)
         self.recorder = CampaignRecorder(self.cfg, self.out_dir)
         self.model = self.estimator.initial_model()
+        self.ran_on = self.model  # passive: the model the last batch ran on
         self.batch = 0
         self.writer: BatchLogWriter | None = None
         self.counts = {'measurements': 0, 'inputs': 0}
         self.end_seen_at = None
-        self.state = 'waiting-for-graph'
+        self.state = 'waiting-for-graph' if self.supervise else 'passive'
         self.failures: list[dict] = []
         self.started_at = time.monotonic()
 
@@ -113,7 +109,9 @@ class LearnerNode(Node):
         # plant publishes /clock, and the plant only starts when this timer asks it to.
         self.timer = self.create_timer(0.01, self.on_tick,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> {self.out_dir}')
+        self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> {self.out_dir}'
+                               + ('' if self.supervise else ' (passive: records and '
+                                  're-estimates, never supervises)'))
 
     # --- recording -------------------------------------------------------------------
     def _recorder_for(self, topic: str):
@@ -124,6 +122,12 @@ class LearnerNode(Node):
             msg = deserialize_message(raw, cls)
             header = getattr(msg, 'header', None)
             pub_ns = stamp_ns(header.stamp) if header is not None else log_ns
+            if not self.supervise:
+                if getattr(header, 'frame_id', '') == PASSIVE_FRAME:
+                    return  # its own re-estimate or event: output, not what was replayed
+                batch = getattr(msg, 'batch', None)
+                if batch is not None and int(batch) > self.batch:
+                    self._passive_open(int(batch))
             if self.writer is None:
                 return  # between campaigns: nothing belongs to a batch
             self.writer.write(topic, raw, log_ns, pub_ns)
@@ -143,12 +147,29 @@ class LearnerNode(Node):
         self.counts = {'measurements': 0, 'inputs': 0}
         self.end_seen_at = None
 
+    def _passive_open(self, batch: int) -> None:
+        """A message of a later batch: that batch's log starts here (the live learner's
+        batch b file begins with its /learner/model for b)."""
+        if self.writer is not None:
+            self.get_logger().error(f'batch {self.batch}: batch {batch} began before its END '
+                                    f'({self.counts}); learning from what was recorded')
+            self._finish_batch()
+        self._open_log(batch)
+        self.batch = batch
+        self.state = 'recording'
+
     def _batch_complete(self) -> bool:
         return (self.end_seen_at is not None and self.counts['measurements'] >= self.K + 1
                 and self.counts['inputs'] >= self.K)
 
     # --- campaign supervision ----------------------------------------------------------
     def on_tick(self) -> None:
+        if not self.supervise:
+            if self.writer is not None and self.end_seen_at is not None and (
+                    self._batch_complete() or time.monotonic() - self.end_seen_at
+                    > self.get_parameter('end_timeout_s').value):
+                self._finish_batch()
+            return
         if self.state == 'waiting-for-graph':
             if self._graph_ready():
                 self.state = 'pushing'
@@ -228,9 +249,18 @@ class LearnerNode(Node):
         path = self.writer.close()
         self.writer = None
         try:
-            data, results, end = batch_from_log(read_batch_log(path), self.cfg, batch)
+            log = read_batch_log(path)
+            data, results, end = batch_from_log(log, self.cfg, batch)
         except Exception as exc:  # a broken log must not end the campaign silently
+            if not self.supervise:  # a replay may be partial: report it, listen on
+                self.get_logger().error(f'batch {batch}: cannot learn from {path}: {exc}')
+                self.failures.append({'batch': batch, 'stage': 'read', 'reason': str(exc)})
+                self.state = 'passive'
+                return
             self._fail(f'batch {batch}: cannot read back {path}: {exc}')
+            return
+        if not self.supervise:
+            self._passive_learn(batch, path, log, data, results, end)
             return
         truth = end.pop('truth', None)
         extra = {'loop_latency_ms': end.get('loop_latency_ms'),
@@ -259,12 +289,44 @@ class LearnerNode(Node):
         self.state = 'pushing'
         self._push_model(model)
 
+    def _passive_learn(self, batch, path, log, data, results, end) -> None:
+        """The live learner's step after a batch, without the plant or the MPC."""
+        # The model the batch ran on, as recorded (after a MODEL_KEPT: the one the batch
+        # before ran on, as live); without one (the replay left /learner/model out) the
+        # learner's own estimate for it.
+        ran_on = model_from_log(log, batch, self.ran_on) or self.model.copy(batch=batch)
+        self.ran_on = ran_on
+        truth = end.pop('truth', None)
+        extra = {'missed_samples': end.get('missed_samples', 0), 'log': path.name}
+        entry = self.recorder.record(data, ran_on, results, truth, extra=extra)
+        try:
+            model = self.estimator.update(data, ran_on)
+        except Exception as exc:
+            reason = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(f'estimator failed after batch {batch}: {reason}')
+            self.failures.append({'batch': batch + 1, 'stage': 'estimate', 'reason': reason})
+            self.state = 'passive'
+            return
+        self.model = model
+        out = write_estimates(self.out_dir / f'model_batch_{model.batch:03d}.json',
+                              [(model, batch, path.name)], self.method)
+        msg = model_to_msg(model, self.method)
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.frame_id = PASSIVE_FRAME
+        self.pub_model.publish(msg)
+        self.get_logger().info(f'batch {batch}: error_norm {entry["error_norm"]:.6g}; '
+                               f'model for batch {model.batch} -> {out.name}')
+        self._event(BatchEvent.END, batch, {'entry': entry, 'estimate': out.name})
+        self.state = 'passive'
+
     def _event(self, kind: int, batch: int, detail: dict) -> None:
         # out_dir names the campaign, so a launcher follows only its own learner
         detail = {**detail, 'out_dir': str(self.out_dir)}
         ev = BatchEvent(batch=batch, event=kind, n_samples=self.K,
                         detail_json=json.dumps(detail, default=float))
         ev.header.stamp = self.get_clock().now().to_msg()
+        if not self.supervise:
+            ev.header.frame_id = PASSIVE_FRAME
         self.pub_event.publish(ev)
 
     def _fail(self, reason: str) -> None:

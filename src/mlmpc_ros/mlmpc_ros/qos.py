@@ -6,8 +6,9 @@
   batch loses nothing while memory stays bounded.
 - EVENT: batch life-cycle and model messages. Reliable and transient-local, so a node that
   joins late still sees the last events.
-- CLOCK: /clock as rclpy's TimeSource subscribes to it (best effort, depth 1); the plant
-  publishes reliable, which matches both best-effort and reliable readers.
+- CLOCK_PUB: /clock. rclpy's TimeSource reads it best effort, depth 1; the plant publishes
+  reliable with SAMPLE's depth, which matches both, and the learner records it with the
+  same profile so a busy learner loses no tick of the batch either.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -17,9 +18,7 @@ SAMPLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 EVENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
-CLOCK_PUB = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                       reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_PUB = SAMPLE
 
 
 def describe(profile: QoSProfile) -> dict:
