@@ -152,6 +152,21 @@ def test_realtime_mode_runs_on_the_wall_clock(tmp_path):
     assert [m.sample for m in topics['/plant/measurement']] == list(range(K_SHORT + 1))
 
 
+def test_rejected_update_keeps_the_old_model_and_the_campaign_goes_on(tmp_path):
+    """Method 1 takes theta as known from the plant; a plant whose theta jumps past
+    learner.theta_max in batch 2 makes the learner's update for batch 3 one the MPC must
+    refuse: batch 3 runs on batch 2's model, the reason is in the summary, and batch 3
+    still completes."""
+    proc = run_campaign(tmp_path, 'learner.method=m1', 'plant.theta_schedule={1: 0.09, 2: 7.0}')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'learner failure' in proc.stdout and 'outside the bounds' in proc.stdout
+    b = load_campaign(tmp_path, trajectories=False)['batches']
+    assert [e['model_update'] for e in b[:2]] == ['accepted', 'accepted']
+    assert b[2]['model_update'].startswith('kept: theta_hat[0] = 7 outside the bounds')
+    assert b[2]['theta_hat'] == b[1]['theta_hat'] and b[1]['theta_hat']['mean'] == 0.09
+    assert b[2]['samples'] == K_SHORT
+
+
 # --- bad input through the real service and topic ------------------------------------------
 
 @pytest.fixture

@@ -263,9 +263,13 @@ class LearnerNode(Node):
             self._passive_learn(batch, path, log, data, results, end)
             return
         truth = end.pop('truth', None)
+        kept = [f['reason'] for f in self.failures
+                if f['batch'] == batch and f['stage'] in ('update', 'estimate')]
         extra = {'loop_latency_ms': end.get('loop_latency_ms'),
                  'missed_samples': end.get('missed_samples', 0),
                  'rejected_inputs': end.get('rejected_inputs', 0),
+                 # the model this batch ran on: the new one, or the old one kept (and why)
+                 'model_update': f'kept: {kept[-1]}' if kept else 'accepted',
                  'log': path.name}
         entry = self.recorder.record(data, self.model, results, truth, extra=extra)
         self.get_logger().info(f'batch {batch}/{self.B}: error_norm {entry["error_norm"]:.6g}')
