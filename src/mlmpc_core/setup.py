@@ -6,6 +6,9 @@ setup(
     name=package_name,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
+    # the RBD plant's constants and reference profiles (scripts/rbd_fit_nrtl.py,
+    # scripts/rbd_reference.py), read at run time next to the modules
+    package_data={package_name: ['data/*.json', 'data/*.npz']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -66,6 +66,8 @@ DEFAULTS: dict = {
         'theta_min': 0.0, 'theta_max': 5.0,
         # d_hat per interval: 'mean' of the reaction heat at k and k+1, or 'point' (k)
         'm1': {'d_interval': 'mean'},
+        # RBD Method 1: alpha_Q = 1/C in K/(kW min) of batch 1; None = from the nominal charge
+        'm1_rbd': {'alpha_hat0': None},
         'm1_ls': {'ridge': 1e-9, 'prefilter_cutoff': 0.2},  # ridge: of the regressor energy
         # lambda is dimensionless (times dt * estimated noise std / sqrt(K), estimators/m2.py);
         # penalty 'fused' = |d differences| + rho |d|, 'tv' (differences only) or the
@@ -86,6 +88,30 @@ DEFAULTS: dict = {
         'substeps': 4,  # RK4 steps per sample for the prediction and its sensitivities
         'max_iter': 5,  # linearise-and-solve iterations per sample
         'tol': 1e-3,  # degC; stop when the input sequence changes less than this
+    },
+    # reactive batch distillation plant (plant.kind: rbd); units and sources: docs/models/rbd.md
+    'rbd': {
+        'n_acid0': 20.0,  # kmol maleic-acid end groups RCOOH1D (paper)
+        'n_glycol0': 20.0,  # kmol glycol hydroxyls R'OH (paper)
+        'n_water0': 0.0,  # kmol water in the charge
+        'T0': 373.0,  # K (paper)
+        # per-batch changes of the initial conditions: first batch -> {key: value}
+        'ic_schedule': {},
+        'noise_std': 0.1,  # K, on the measured reactor temperature
+        'cp': {'RCOOH1D': 200.0, 'RCOOH2D': 200.0, 'RCOOHS': 295.0, 'ROH': 190.0,
+               'RCOOR1D': 315.0, 'RCOOR2D': 315.0, 'RCOORS': 410.0, 'H2O': 75.3},  # kJ/(kmol K)
+        'C_vessel': 2000.0,  # kJ/K, reactor wall and stirrer
+        'tau_tray': 60.0,  # s, weir time constant of a tray
+        'tray_weir': 0.1,  # kmol, dead holdup of a tray (trays start wet with it, water)
+        'drum0': 1.0e-4,  # kmol water in the drum at the start
+        'drum_cut': 0.05,  # kmol, reflux cut-off as the drum empties
+        'k_boil': 1.0,  # kmol/(s K), stiff boiling law
+        's_boil': 0.01,  # K, its smoothing width
+        'kinetics': {},  # overrides of plants/rbd/kinetics.default_kinetics()
+        'reflux': 'data',  # 'data' (optimal profile, data/rbd_reference.npz) or kmol/s
+        'reference': 'data',  # 'data' (optimal T profile) or 'points' (reference.points)
+        'rtol': 1.0e-6,
+        'atol': 1.0e-8,
     },
     'output': {
         'figures': True,
@@ -108,7 +134,8 @@ def _merge(base: dict, new: dict, prefix: str) -> None:
         name = f'{prefix}{key}'
         if key not in base:
             raise ConfigError(f'unknown config key {name!r}')
-        if isinstance(base[key], dict) and key != 'theta_schedule':
+        if isinstance(base[key], dict) and key not in ('theta_schedule', 'ic_schedule',
+                                                       'kinetics'):
             if not isinstance(value, dict):
                 raise ConfigError(f'config key {name!r} must be a mapping')
             _merge(base[key], value, name + '.')
@@ -186,8 +213,11 @@ def validate(cfg: dict) -> None:
     _number(cfg, 'batches', positive=True, integer=True)
     _number(cfg, 'seed', nonneg=True, integer=True)
     p = cfg['plant']
-    if p['kind'] not in ('reactor',):
-        raise ConfigError(f"config key 'plant.kind' must be 'reactor', got {p['kind']!r}")
+    if p['kind'] not in ('reactor', 'rbd'):
+        raise ConfigError("config key 'plant.kind' must be 'reactor' or 'rbd', "
+                          f"got {p['kind']!r}")
+    if p['kind'] == 'rbd':
+        _validate_rbd(cfg)
     for key in ('dt', 'batch_minutes', 'CA0', 'k0', 'E_R', 'rtol', 'atol'):
         _number(cfg, f'plant.{key}', positive=True)
     for key in ('noise_std', 'ca_noise_std'):
@@ -277,6 +307,7 @@ def validate(cfg: dict) -> None:
         raise ConfigError("config key 'learner.m1.d_interval' must be 'mean' or 'point', "
                           f"got {ln['m1']['d_interval']!r}")
     _number(cfg, 'learner.m1_ls.ridge', nonneg=True)
+    _number(cfg, 'learner.m1_rbd.alpha_hat0', positive=True, allow_none=True)
     if ln['m2']['penalty'] not in ('fused', 'tv', 'l1'):
         raise ConfigError("config key 'learner.m2.penalty' must be 'fused', 'tv' or 'l1', "
                           f"got {ln['m2']['penalty']!r}")
@@ -303,6 +334,50 @@ def validate(cfg: dict) -> None:
             isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in tb)):
         raise ConfigError("config key 'output.tracking_batches' must be null or a list of "
                           f'batch numbers >= 1, got {tb!r}')
+
+
+def _validate_rbd(cfg: dict) -> None:
+    r = cfg['rbd']
+    for key in ('n_acid0', 'n_glycol0', 'T0', 'C_vessel', 'tau_tray', 'tray_weir', 'drum0',
+                'drum_cut', 'k_boil', 's_boil', 'rtol', 'atol'):
+        _number(cfg, f'rbd.{key}', positive=True)
+    for key in ('n_water0', 'noise_std'):
+        _number(cfg, f'rbd.{key}', nonneg=True)
+    for name, value in r['cp'].items():
+        _number(cfg, f'rbd.cp.{name}', positive=True)
+    if r['reflux'] != 'data':
+        _number(cfg, 'rbd.reflux', nonneg=True)
+    if r['reference'] not in ('data', 'points'):
+        raise ConfigError("config key 'rbd.reference' must be 'data' or 'points', "
+                          f"got {r['reference']!r}")
+    sched = r['ic_schedule']
+    if not isinstance(sched, dict):
+        raise ConfigError("config key 'rbd.ic_schedule' must be a mapping batch -> {key: value}")
+    clean = {}
+    for first, change in sched.items():
+        try:
+            first_i = int(first)
+        except (TypeError, ValueError):
+            raise ConfigError(f"config key 'rbd.ic_schedule' has a non-integer batch {first!r}")
+        if first_i < 1 or not isinstance(change, dict):
+            raise ConfigError(f"config key 'rbd.ic_schedule' entry {first!r} needs a batch >= 1 "
+                              'and a mapping of initial conditions')
+        for key, value in change.items():
+            if key not in ('n_acid0', 'n_glycol0', 'n_water0', 'T0'):
+                raise ConfigError(f"config key 'rbd.ic_schedule.{first}.{key}' is unknown "
+                                  '(n_acid0, n_glycol0, n_water0, T0)')
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value < 0:
+                raise ConfigError(f"config key 'rbd.ic_schedule.{first}.{key}' must be a "
+                                  f'finite number >= 0, got {value!r}')
+        clean[first_i] = {k: float(v) for k, v in change.items()}
+    r['ic_schedule'] = dict(sorted(clean.items()))
+    kin = r['kinetics']
+    if not isinstance(kin, dict) or set(kin) - {'T_ref', 'k_ref', 'E', 'dH'}:
+        raise ConfigError("config key 'rbd.kinetics' may only set T_ref, k_ref, E, dH")
+    if cfg['learner']['method'] not in ('m1', 'none'):
+        raise ConfigError("plant.kind 'rbd' supports learner.method m1 (Method 1 of the RBD) "
+                          f"or none, got {cfg['learner']['method']!r}")
 
 
 def n_samples(cfg: dict) -> int:

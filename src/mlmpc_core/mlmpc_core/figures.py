@@ -126,6 +126,9 @@ def plot_theta_hat(doc: dict, path: Path) -> Path:
 def make_figures(out_dir, batches=None) -> list[Path]:
     out_dir = Path(out_dir)
     doc = load_campaign(out_dir)
+    if doc['config'].get('plant', {}).get('kind') == 'rbd':
+        from .figures_rbd import make_rbd_figures
+        return make_rbd_figures(doc, out_dir, batches)
     paths = [plot_error_norm(doc, out_dir / 'error_norm.png'),
              plot_theta_hat(doc, out_dir / 'theta_hat.png')]
     if doc['trajectories']:

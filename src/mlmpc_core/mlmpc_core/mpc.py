@@ -7,6 +7,9 @@ u_{k+j} = u_{k+j-1} + delta u_{k+j} and the batch-to-batch increment
 Delta delta u_{k+j} = delta u^i_{k+j} - delta u^{i-1}_{k+j} give the cost
     J = sum_{j=1}^{N-1} Q e_{k+j}^2 + P e_{k+N}^2 + sum_{j=0}^{N-1} R (Delta delta u_{k+j})^2
 with e = r - y (Eq. 7 sums from j = 0, but e_k does not depend on the inputs).
+With an input-gain trajectory b_hat in the model (the RBD, Eq. 26:
+dx/dt = -theta_hat x + b_hat u + d_hat) the input enters as bd_k b_hat_k u_k instead of
+(1 - a_k) u_k; without one (the reactor) the formulas below are unchanged.
 Bounds: u in [u_min, u_max], delta u in [du_min, du_max], u^i - u^{i-1} in [Du_min, Du_max],
 optional x in [x_min, x_max] and x_{k+N} in [terminal_x_min, terminal_x_max].
 
@@ -83,6 +86,12 @@ class MlMpc:
         self.last_plan = None
         self._build_pattern()
         self.model = None
+        # RBD without a learned b_hat (e.g. a ModelUpdate without the field): the nominal
+        # alpha_Q of the charge, the same as the learner's batch-1 model
+        self.b_default = None
+        if cfg['plant']['kind'] == 'rbd':
+            from .estimators.m1_rbd import nominal_alpha
+            self.b_default = nominal_alpha(cfg)
         self._reset_batch_records()
 
     # ---- fixed sparsity pattern -------------------------------------------------------
@@ -159,6 +168,17 @@ class MlMpc:
         self._s = np.concatenate([[0.0], np.cumsum(th_pad * self.dt)])  # (K+N+1,)
         _, _, bd = zoh(th_pad, self.dt)
         self._bd_d = bd * np.concatenate([d_hat, np.full(N, d_hat[-1])])
+        b_hat = model.b_hat
+        if b_hat is None and self.b_default is not None:
+            b_hat = np.full(K, self.b_default)
+        if b_hat is not None:
+            b_hat = np.asarray(b_hat, dtype=float)
+            if b_hat.shape != (K,) or not np.all(np.isfinite(b_hat)):
+                raise ValueError(f'model.b_hat must be finite with shape ({K},), '
+                                 f'got {b_hat.shape}')
+            self._b_in = bd * np.concatenate([b_hat, np.full(N, b_hat[-1])])
+        else:
+            self._b_in = None
         self._ref_pad = np.concatenate([self.reference, np.full(N, self.reference[-1])])
         self._uprev_pad = np.concatenate([self.u_prev_batch, np.full(N, self.u_prev_batch[-1])])
         self._duprev_pad = np.concatenate([self.du_prev_batch, np.zeros(N)])
@@ -197,7 +217,10 @@ class MlMpc:
         sk = self._s[k:k + N + 1]
         # Phi[r, l] = exp(-(s_{k+r+1} - s_{k+l})): transition from step l to step r+1, l <= r+1
         Phi = np.exp(-np.maximum(sk[1:, None] - sk[None, :], 0.0))
-        G = np.where(self._lower, Phi[:, 1:] - Phi[:, :N], 0.0)  # B = 1 - a telescopes
+        if self._b_in is None:
+            G = np.where(self._lower, Phi[:, 1:] - Phi[:, :N], 0.0)  # B = 1 - a telescopes
+        else:
+            G = np.where(self._lower, Phi[:, 1:] * self._b_in[k:k + N][None, :], 0.0)
         f = Phi[:, 0] * x_k + np.where(self._lower, Phi[:, 1:], 0.0) @ self._bd_d[k:k + N]
         w = np.zeros(N)
         w[:Nk - 1] = self.Q

@@ -53,6 +53,8 @@ def batch_entry(data: BatchData, model: LpvModel, ctrl_stats: dict, method: str,
         'd_hat': _stats(model.d_hat),
         'theta_known': bool(model.theta_known),
     }
+    if model.b_hat is not None:
+        entry['b_hat'] = _stats(model.b_hat)
     if extra:
         entry.update(_jsonable(extra))
     return entry
@@ -120,6 +122,8 @@ def write_trajectory(out_dir, data: BatchData, model: LpvModel, results: list[Co
     }
     if model.u_ff is not None:
         arrays['u_ff'] = np.asarray(model.u_ff, float)
+    if model.b_hat is not None:
+        arrays['b_hat'] = np.asarray(model.b_hat, float)
     if truth:
         K = data.n_samples
         arrays['theta'] = np.broadcast_to(np.asarray(truth['theta'], float), (K,)).copy()
@@ -127,6 +131,8 @@ def write_trajectory(out_dir, data: BatchData, model: LpvModel, results: list[Co
             arrays['d'] = np.asarray(truth['d'], float)
         if truth.get('x') is not None:
             arrays['x_true'] = np.asarray(truth['x'], float)
+        for name, value in (truth.get('arrays') or {}).items():  # RBD: the plant's own terms
+            arrays[f'true_{name}'] = np.asarray(value, float)
     path = trajectory_path(out_dir, data.batch)
     _atomic_write_bytes(path, lambda fh: np.savez_compressed(fh, **arrays))
     return path

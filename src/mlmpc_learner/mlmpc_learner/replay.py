@@ -6,7 +6,7 @@ factor, or ``rate=None``: as fast as the subscribers take it with nothing droppe
 every publisher is reliable keep-all and, every ``window`` messages, waits until each
 matched subscriber has acknowledged them (``wait_for_all_acked``), so a reader never
 falls more than a window behind in its DDS history. Keep the window below the readers'
-history depth (the graph's smallest is /clock's 10 on the learner; default window 8).
+history depth (the graph's smallest is the events' 50, mlmpc_ros.qos; default window 8).
 """
 from __future__ import annotations
 

@@ -32,6 +32,17 @@ ESTIMATORS = {'m1': Method1, 'm1_ls': Method1LeastSquares, 'm2': Method2, 'm3': 
 
 def make_estimator(cfg: dict) -> Estimator:
     method = cfg['learner']['method']
+    if cfg['plant']['kind'] == 'rbd':
+        if method == 'm1':
+            from .m1_rbd import Method1Rbd
+            return Method1Rbd(cfg)
+        if method == 'none':
+            from .m1_rbd import Method1Rbd
+
+            class _NoLearningRbd(NoLearning):
+                def initial_model(self):  # the RBD form (b_hat) of batch 1, kept
+                    return Method1Rbd(cfg).initial_model()
+            return _NoLearningRbd(cfg)
     if method not in ESTIMATORS:
         raise ValueError(f"learner.method must be one of {', '.join(ESTIMATORS)}, got {method!r}")
     return ESTIMATORS[method](cfg)

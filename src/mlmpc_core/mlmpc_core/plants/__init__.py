@@ -8,6 +8,9 @@ def make_plant(cfg: dict):
     kind = cfg['plant']['kind']
     if kind == 'reactor':
         return ReactorPlant(cfg)
+    if kind == 'rbd':
+        from .rbd.plant import RbdPlant
+        return RbdPlant(cfg)
     raise ValueError(f"unknown plant kind {kind!r} (config key 'plant.kind')")
 
 
