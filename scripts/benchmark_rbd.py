@@ -1,0 +1,49 @@
+#!/usr/bin/env python3
+"""Wall time of one 20,400 s RBD batch of the rigorous plant (plants/rbd), open loop on
+the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample).
+
+    .venv/bin/python scripts/benchmark_rbd.py [--repeat 3]
+"""
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))
+
+from mlmpc_core.config import load_config  # noqa: E402
+from mlmpc_core.plants import make_plant  # noqa: E402
+from mlmpc_core.plants.rbd.reference import load_reference  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--repeat', type=int, default=3)
+    args = ap.parse_args(argv)
+    cfg = load_config(REPO / 'config' / 'rbd_m1.yaml')
+    plant = make_plant(cfg)
+    ref = load_reference()
+    walls, nfevs = [], []
+    for _ in range(args.repeat):
+        plant.nfev = 0
+        t0 = time.perf_counter()
+        plant.start_batch(1)
+        for k in range(plant.n_samples):
+            plant.step([ref['Q'][k]])
+        walls.append(time.perf_counter() - t0)
+        nfevs.append(plant.nfev)
+    sim = plant.n_samples * plant.dt_s
+    w = float(np.median(walls))
+    print(f'{plant.n_samples} samples, {sim:.0f} s simulated: wall median {w:.2f} s '
+          f'(min {min(walls):.2f}, max {max(walls):.2f}) over {args.repeat} runs, '
+          f'{sim / w:.0f}x real time, {int(np.median(nfevs))} RHS calls per batch '
+          f'(vectorised Jacobian columns count once), load average {os.getloadavg()[0]:.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
