@@ -167,6 +167,23 @@ def test_rejected_update_keeps_the_old_model_and_the_campaign_goes_on(tmp_path):
     assert b[2]['samples'] == K_SHORT
 
 
+def test_rbd_campaign_through_the_graph_matches_offline(tmp_path):
+    """plant.kind rbd: the column through the graph, with the learned input gain b_hat
+    carried by ModelUpdate, gives the offline numbers (2 of the 15 batches)."""
+    argv = [sys.executable, RUN_CAMPAIGN, '--config', str(ROOT / 'config' / 'rbd_m1.yaml'),
+            '--set', 'batches=2', '--set', 'output.figures=false', '--out', str(tmp_path / 'ros')]
+    proc = subprocess.run(argv, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    ros = load_campaign(tmp_path / 'ros', trajectories=False)['batches']
+    offline = run_offline(load_config(tmp_path / 'ros' / 'config.yaml'), tmp_path / 'offline')
+    assert [e['missed_samples'] for e in ros] == [0, 0]
+    assert 'b_hat' in ros[1]  # batch 2 ran on a learned input gain
+    for a, b in zip(offline, ros):
+        assert math.isclose(a['error_norm'], b['error_norm'], rel_tol=1e-9), (a, b)
+    pushed = _rosbags_read(tmp_path / 'ros' / 'batch_002.mcap')['/learner/model'][0]
+    assert len(pushed.b_hat) == ros[1]['samples']
+
+
 # --- bad input through the real service and topic ------------------------------------------
 
 @pytest.fixture

@@ -32,7 +32,7 @@ class MpcNode(Node):
         self.cfg = declare_config(self)
         self.method = self.cfg['learner']['method']
         self.K = n_samples(self.cfg)
-        self.ny = 1  # the reactor's measured output: T
+        self.ny = 1  # the controlled output: the reactor temperature (both plants)
         self.controller = make_controller(self.cfg)
         # The model batch 1 runs on if no update arrives in time: the method's initial one.
         self.model = make_learner(self.cfg).initial_model()

@@ -11,7 +11,8 @@ def model_rejection(model: LpvModel, cfg: dict, expected_batch: int | None = Non
     """Why `model` must be refused for the next batch, or '' if it is acceptable.
 
     Checks the batch index, the trajectories' length against the batch's sample count,
-    finite values, theta_hat inside [theta_min, theta_max], and u_ff where ILC needs it."""
+    finite values, theta_hat inside [theta_min, theta_max], the optional u_ff / b_hat, and
+    u_ff where ILC needs it."""
     K = n_samples(cfg)
     ln = cfg['learner']
     if expected_batch is not None and model.batch != expected_batch:
@@ -29,11 +30,14 @@ def model_rejection(model: LpvModel, cfg: dict, expected_batch: int | None = Non
         k = int(outside[0])
         return (f'theta_hat[{k}] = {model.theta_hat[k]:.6g} outside the bounds '
                 f'[{lo:g}, {hi:g}]')
-    if model.u_ff is not None:
-        if model.u_ff.shape != (K,):
-            return f'u_ff has {model.u_ff.size} values, the batch has {K} samples'
-        if not np.all(np.isfinite(model.u_ff)):
-            return 'u_ff is not finite'
-    elif ln['method'] == 'ilc':
+    for name in ('u_ff', 'b_hat'):  # optional trajectories
+        values = getattr(model, name)
+        if values is None:
+            continue
+        if values.shape != (K,):
+            return f'{name} has {values.size} values, the batch has {K} samples'
+        if not np.all(np.isfinite(values)):
+            return f'{name} is not finite'
+    if model.u_ff is None and ln['method'] == 'ilc':
         return 'the ILC controller needs a feed-forward trajectory u_ff'
     return ''

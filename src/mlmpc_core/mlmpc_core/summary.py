@@ -56,18 +56,18 @@ def batch_entry(data: BatchData, model: LpvModel, ctrl_stats: dict, method: str,
     if model.b_hat is not None:
         entry['b_hat'] = _stats(model.b_hat)
     if extra:
-        entry.update(_jsonable(extra))
+        entry.update(jsonable(extra))
     return entry
 
 
-def _jsonable(obj):
+def jsonable(obj):
     """numpy scalars/arrays and int-keyed dicts -> plain JSON types; NaN/inf -> None."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return jsonable(obj.tolist())
     if isinstance(obj, (np.bool_, bool)):
         return bool(obj)
     if isinstance(obj, (np.integer,)):
@@ -95,9 +95,9 @@ def _atomic_write_bytes(path: Path, writer) -> None:
 
 
 def write_summary(out_dir, cfg: dict, method: str, entries: list[dict], extra: dict | None = None):
-    doc = {'method': method, 'config': _jsonable(cfg), 'batches': _jsonable(entries)}
+    doc = {'method': method, 'config': jsonable(cfg), 'batches': jsonable(entries)}
     if extra:
-        doc.update(_jsonable(extra))
+        doc.update(jsonable(extra))
     text = json.dumps(doc, indent=1, allow_nan=False).encode()
     _atomic_write_bytes(Path(out_dir) / SUMMARY, lambda fh: fh.write(text))
 

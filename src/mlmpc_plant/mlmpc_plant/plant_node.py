@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from mlmpc_core.plants import make_plant
+from mlmpc_core.summary import jsonable
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
@@ -124,8 +125,9 @@ class PlantNode(Node):
         self.latencies_ms = []
         self.u_fresh = None
         self.running = True
-        self._event(BatchEvent.START, json.dumps({'scenario': scenario,
-                                                  'theta': float(self.plant.theta)}))
+        theta = float(getattr(self.plant, 'theta', float('nan')))
+        self._event(BatchEvent.START, json.dumps({  # RBD: theta is only known at the end
+            'scenario': scenario, 'theta': theta if np.isfinite(theta) else None}))
         self._publish(m0)
         if self.get_parameter('timing_mode').value == 'realtime':
             period = self.sample_seconds / self.get_parameter('rate_factor').value
@@ -172,8 +174,11 @@ class PlantNode(Node):
                   'loop_latency_samples_ms': self.latencies_ms,
                   'missed_samples': self.missed, 'rejected_inputs': self.rejected_inputs,
                   'stale_inputs': self.stale_inputs,
-                  'truth': {'theta': truth['theta'], 'd': np.asarray(truth['d']).tolist()}}
-        self._event(BatchEvent.END, json.dumps(detail), self.missed)
+                  # the plant's own terms for the figures (never read by an estimator);
+                  # the state and input trajectories are in the samples already
+                  'truth': {key: np.asarray(value).tolist() for key, value in truth.items()
+                            if key not in ('x', 'u')}}
+        self._event(BatchEvent.END, json.dumps(jsonable(detail)), self.missed)  # NaN -> null
         self.get_logger().info(f'batch {self.batch} done: missed {self.missed}, '
                                f'latency {detail["loop_latency_ms"]}')
 

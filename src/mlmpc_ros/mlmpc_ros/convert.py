@@ -51,14 +51,18 @@ def control_from_msg(msg: ControlInput) -> ControlResult:
 
 
 def model_to_msg(model: LpvModel, method: str) -> ModelUpdate:
+    def optional(values):  # None travels as an empty array
+        return [] if values is None else values.tolist()
     return ModelUpdate(batch=int(model.batch), theta_hat=model.theta_hat.tolist(),
-                       d_hat=model.d_hat.tolist(),
-                       u_ff=[] if model.u_ff is None else model.u_ff.tolist(),
+                       d_hat=model.d_hat.tolist(), u_ff=optional(model.u_ff),
+                       b_hat=optional(model.b_hat),
                        theta_known=bool(model.theta_known), method=method)
 
 
 def model_from_msg(msg: ModelUpdate) -> LpvModel:
-    u_ff = np.array(msg.u_ff, dtype=float) if len(msg.u_ff) else None
+    def optional(values):
+        return np.array(values, dtype=float) if len(values) else None
     return LpvModel(batch=int(msg.batch), theta_hat=np.array(msg.theta_hat, dtype=float),
                     d_hat=np.array(msg.d_hat, dtype=float), theta_known=bool(msg.theta_known),
-                    u_ff=u_ff)
+                    u_ff=optional(msg.u_ff),
+                    b_hat=optional(getattr(msg, 'b_hat', ())))  # logs older than b_hat
