@@ -53,7 +53,7 @@ DEFAULTS: dict = {
         # accept OSQP "solved inaccurate" when the primal residual is below this (degC)
         'inaccurate_tol': 1e-4,
         # polish off: it doubles the time per sample, and its C code prints to stdout
-        'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polish': False,
+        'osqp': {'eps_abs': 1e-7, 'eps_rel': 1e-7, 'max_iter': 4000, 'polishing': False,
                  'check_termination': 25, 'adaptive_rho': True,
                  # no Ruiz scaling: the objective is already divided by its largest weight,
                  # and without it a P update refactorises ~25 us faster

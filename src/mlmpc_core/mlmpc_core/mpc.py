@@ -39,6 +39,7 @@ from .config import n_samples
 from .data import ControlResult, LpvModel
 from .lpv import zoh
 from .reference import reference_trajectory
+from .trajectory_stats import hold_last, median_p99
 
 INF = 1e30  # OSQP_INFTY
 _SOLVED = osqp.SolverStatus.OSQP_SOLVED
@@ -76,8 +77,6 @@ class MlMpc:
         self.inaccurate_tol = float(m.get('inaccurate_tol', 1e-4))
         self.osqp_settings = dict(m['osqp'])
         self.osqp_settings['verbose'] = False
-        if 'polish' in self.osqp_settings:  # config key name kept; osqp 1.x calls it polishing
-            self.osqp_settings['polishing'] = self.osqp_settings.pop('polish')
         # batch-to-batch memory: batch 1 sees u^0 = u_init, delta u^0 = 0
         self.u_prev_batch = np.full(self.K, self.u_init)
         self.du_prev_batch = np.zeros(self.K)
@@ -190,20 +189,12 @@ class MlMpc:
         """Commit this batch's applied u and delta u as the previous batch's.
 
         Samples never computed (a batch stopped early) hold the last applied input."""
-        u = self.u_applied.copy()
-        last = self.u_init
-        for k in range(self.K):
-            if np.isfinite(u[k]):
-                last = u[k]
-            else:
-                u[k] = last
+        u = hold_last(self.u_applied, self.u_init)
         self.u_prev_batch = u
         self.du_prev_batch = np.diff(np.concatenate([[self.u_init], u]))
 
     def stats(self) -> dict:
-        t = np.asarray(self.solve_us, dtype=float)
-        return {'qp_solve_us': {'median': float(np.median(t)) if t.size else float('nan'),
-                                'p99': float(np.percentile(t, 99)) if t.size else float('nan')},
+        return {'qp_solve_us': median_p99(self.solve_us),
                 'fallback_count': int(self.fallback_count),
                 'samples': int(self.samples)}
 

@@ -23,6 +23,7 @@ import scipy.sparse as sp
 
 from .config import n_samples, theta_for_batch
 from .data import ControlResult, LpvModel
+from .trajectory_stats import hold_last, median_p99
 
 C2K = 273.15
 
@@ -240,7 +241,7 @@ class NmpcController:
                 A = self.A if Ax is None else sp.csc_matrix(
                     (Ax, self.A.indices, self.A.indptr), shape=self.A.shape)
                 # osqp 1.1 prints 'Polishing not needed' even with verbose=False: no polish
-                settings = dict(m['osqp'], polish=False)
+                settings = dict(m['osqp'], polishing=False)
                 self.solver.setup(P, q, A, l_v, u_v, verbose=False, **settings)
             else:
                 kw = dict(q=q, l=l_v, u=u_v, Px=Px)
@@ -292,25 +293,14 @@ class NmpcController:
     def end_batch(self) -> None:
         """Commit this batch's u as the previous batch's (samples never computed hold the
         last applied input, as in MlMpc)."""
-        u = self.u_applied.copy()
-        last = self.u_init
-        for k in range(self.K):
-            if np.isfinite(u[k]):
-                last = u[k]
-            else:
-                u[k] = last
-        self.u_prev_batch = u
+        self.u_prev_batch = hold_last(self.u_applied, self.u_init)
         self.U_guess = None
 
     def stats(self) -> dict:
-        def pct(v):
-            if not v:
-                return {'median': float('nan'), 'p99': float('nan')}
-            a = np.asarray(v)
-            return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99))}
-        return {'qp_solve_us': pct(self._solve_us), 'fallback_count': int(self._fallbacks),
-                'compute_us': pct(self._compute_us),
-                'sqp_iterations': pct(self._iters)}
+        return {'qp_solve_us': median_p99(self._solve_us),
+                'fallback_count': int(self._fallbacks),
+                'compute_us': median_p99(self._compute_us),
+                'sqp_iterations': median_p99(self._iters)}
 
 
 class ExactModelLearner:

@@ -14,22 +14,16 @@ from pathlib import Path
 import numpy as np
 
 from .data import BatchData, ControlResult, LpvModel
+from .trajectory_stats import median_p99
 
 SUMMARY = 'summary.json'
 TRAJ_DIR = 'trajectories'
 
 
-def _pct(values) -> dict:
-    a = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if a.size == 0:
-        return {'median': None, 'p99': None}
-    return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99))}
-
-
 def control_stats(results: list[ControlResult]) -> dict:
     """qp_solve_us {median, p99} and fallback_count of one batch, from its ControlResults
     (independent of how a controller's own stats() accumulates)."""
-    return {'qp_solve_us': _pct([r.solve_us for r in results]),
+    return {'qp_solve_us': median_p99([r.solve_us for r in results]),
             'fallback_count': int(sum(bool(r.fallback) for r in results))}
 
 

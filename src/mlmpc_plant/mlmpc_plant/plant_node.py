@@ -22,6 +22,7 @@ from rosgraph_msgs.msg import Clock
 
 from mlmpc_core.plants import make_plant
 from mlmpc_core.summary import jsonable
+from mlmpc_core.trajectory_stats import median_p99
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
@@ -33,11 +34,7 @@ TIMING_MODES = ('lockstep', 'realtime')
 
 
 def latency_stats(latencies_ms: list[float]) -> dict:
-    if not latencies_ms:
-        return {'median': None, 'p99': None, 'count': 0}
-    a = np.asarray(latencies_ms)
-    return {'median': float(np.median(a)), 'p99': float(np.percentile(a, 99)),
-            'count': int(a.size)}
+    return {**median_p99(latencies_ms), 'count': len(latencies_ms)}
 
 
 class PlantNode(Node):
