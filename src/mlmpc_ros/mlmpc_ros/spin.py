@@ -1,6 +1,7 @@
 """The one main() of every node: init, construct, spin until SIGINT or shutdown."""
 from __future__ import annotations
 
+import gc
 import sys
 
 import rclpy
@@ -17,6 +18,11 @@ def run_node(node_class, args=None) -> int:
         print(exc, file=sys.stderr)
         rclpy.try_shutdown()
         return 2
+    # Everything built so far (imports, the plant, the QP) lives as long as the node:
+    # moving it out of the collector's reach keeps full collections, and their pauses of
+    # milliseconds, out of the per-sample loop.
+    gc.collect()
+    gc.freeze()
     try:
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
