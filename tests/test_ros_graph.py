@@ -303,6 +303,38 @@ def test_non_finite_measurement_never_reaches_the_qp(tmp_path):
         rclpy.shutdown()
 
 
+def test_node_parameters_are_validated(tmp_path):
+    """A bad declared value stops the node with a message naming it; a bad change at run
+    time is refused through the real set_parameters service and the value stays."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+    from mlmpc_bringup.campaign import node_argv, write_config
+    from mlmpc_bringup.processes import Children
+    config_file = write_config(load_config(None, []), tmp_path)
+    bad = subprocess.run(node_argv('plant', config_file, tmp_path,
+                                   {'plant': {'timing_mode': 'bogus'}}),
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2
+    assert 'parameter timing_mode: must be one of' in bad.stderr
+    rclpy.init()
+    node = Node('param_test')
+    try:
+        with Children(tmp_path / 'logs') as children:
+            children.start('plant', node_argv('plant', config_file, tmp_path, {}))
+            setter = node.create_client(SetParameters, '/plant/set_parameters')
+            value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+            res = _call(node, setter, SetParameters.Request(
+                parameters=[Parameter(name='input_timeout_s', value=value)]))
+            assert not res.results[0].successful
+            assert 'must be > 0' in res.results[0].reason
+            getter = node.create_client(GetParameters, '/plant/get_parameters')
+            got = _call(node, getter, GetParameters.Request(names=['input_timeout_s']))
+            assert got.values[0].double_value == 5.0
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
 # --- failures of the graph itself ------------------------------------------------------------
 
 def _start_launcher(out: Path, *overrides: str) -> subprocess.Popen:

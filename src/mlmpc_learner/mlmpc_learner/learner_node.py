@@ -36,7 +36,7 @@ from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_lo
     write_estimates
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import model_to_msg, stamp_ns
-from mlmpc_ros.params import declare_config, validator
+from mlmpc_ros.params import declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 # topic -> (message class, ROS type name, QoS): everything the graph says during a batch
@@ -73,7 +73,7 @@ class LearnerNode(Node):
                         'passive, record and re-estimate what the graph (a replay) says'))
         checks = {'end_timeout_s': (lambda v: v > 0, 'must be > 0'),
                   'service_timeout_s': (lambda v: v > 0, 'must be > 0')}
-        self.add_on_set_parameters_callback(validator(checks))
+        enforce(self, checks)
         out = self.get_parameter('out_dir').value
         self.supervise = self.get_parameter('supervise').value
         if not isinstance(self.supervise, bool):

@@ -27,7 +27,7 @@ from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import measurement_to_msg, stamp
-from mlmpc_ros.params import declare_config, validator
+from mlmpc_ros.params import declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 TIMING_MODES = ('lockstep', 'realtime')
@@ -63,10 +63,7 @@ class PlantNode(Node):
             'min_measurement_subscribers': (lambda v: v >= 0, 'must be >= 0'),
         }
         self.running = False
-        for name, (ok, message) in checks.items():
-            if not ok(self.get_parameter(name).value):
-                raise SystemExit(f'plant: parameter {name}: {message}')
-        self.add_on_set_parameters_callback(validator(checks))
+        enforce(self, checks)
 
         self.plant = make_plant(self.cfg)
         self.K = self.plant.n_samples

@@ -23,9 +23,14 @@ def declare_config(node) -> dict:
         raise SystemExit(f'{node.get_name()}: bad config: {exc}') from exc
 
 
-def validator(checks: dict):
-    """An on-set-parameters callback from {name: (predicate, message)}: a change that fails
-    its check is refused with the message, and the parameter keeps its value."""
+def enforce(node, checks: dict) -> None:
+    """Parameter checks {name: (predicate, message)}: the declared values must pass now
+    (else SystemExit naming the parameter), and a later change that fails its check is
+    refused with the message while the parameter keeps its value."""
+    for name, (ok, message) in checks.items():
+        if not ok(node.get_parameter(name).value):
+            raise SystemExit(f'{node.get_name()}: parameter {name}: {message}')
+
     def callback(params):
         for p in params:
             if p.name in checks:
@@ -34,4 +39,4 @@ def validator(checks: dict):
                     return SetParametersResult(successful=False,
                                                reason=f'{p.name}={p.value!r}: {message}')
         return SetParametersResult(successful=True)
-    return callback
+    node.add_on_set_parameters_callback(callback)
