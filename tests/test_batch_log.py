@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parent.parent
 # The module is pure Python: test the source tree, not the last colcon build.
 sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_learner'))
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy  # noqa: E402  (no skip: a suite without ROS must fail, not pass)
 from rclpy.qos import (  # noqa: E402
     DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 from rclpy.serialization import serialize_message  # noqa: E402

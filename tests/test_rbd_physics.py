@@ -64,7 +64,7 @@ def test_pure_component_boiling_points_and_nrtl_limits():
 
 
 def test_nrtl_reproduces_unifac():
-    unifac = pytest.importorskip('thermo.unifac')
+    from thermo import unifac  # pinned in requirements: the check must run
     th = Thermo()
     doc = load()
     x = np.zeros(8)

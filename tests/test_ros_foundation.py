@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy  # noqa: E402  (no skip: a suite without ROS must fail, not pass)
 from rclpy.node import Node  # noqa: E402
 
 from mlmpc_interfaces.msg import ControlInput, Measurement  # noqa: E402

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-rclpy = pytest.importorskip('rclpy')
+import rclpy  # noqa: E402  (no skip: a suite without ROS must fail, not pass)
 from rclpy.node import Node  # noqa: E402
 
 from mlmpc_core.campaign import run_offline  # noqa: E402
