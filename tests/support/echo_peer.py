@@ -5,12 +5,10 @@ import sys
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy, HistoryPolicy
 
 from mlmpc_interfaces.msg import ControlInput, Measurement
 from mlmpc_interfaces.srv import StartBatch
-
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
+from mlmpc_ros.qos import SAMPLE as QOS  # the graph's own sample QoS
 
 
 class EchoPeer(Node):

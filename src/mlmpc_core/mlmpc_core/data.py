@@ -1,7 +1,7 @@
 """Records that cross module (and process) boundaries: model, measurement, control, batch."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,7 +66,6 @@ class BatchData:
     x: np.ndarray  # (K+1, nx)
     u: np.ndarray  # (K, nu)
     reference: np.ndarray  # (K+1, ny)
-    extra: dict = field(default_factory=dict)
 
     @property
     def n_samples(self) -> int:

@@ -20,7 +20,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.clock import Clock, ClockType
@@ -36,7 +35,7 @@ from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_lo
     write_estimates
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import model_to_msg, stamp_ns
-from mlmpc_ros.params import declare_config, enforce
+from mlmpc_ros.params import declare, declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 # topic -> (message class, ROS type name, QoS): everything the graph says during a batch
@@ -58,19 +57,15 @@ class LearnerNode(Node):
     def __init__(self):
         super().__init__('learner')
         self.cfg = declare_config(self)
-        self.declare_parameter('out_dir', '', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, read_only=True,
-            description='campaign output folder: batch_NNN.mcap, summary.json, trajectories/'))
-        self.declare_parameter('end_timeout_s', 10.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='wall seconds to wait for a batch\'s last messages after its END'))
-        self.declare_parameter('service_timeout_s', 30.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='wall seconds to wait for the plant and MPC services'))
-        self.declare_parameter('supervise', True, ParameterDescriptor(
-            type=ParameterType.PARAMETER_BOOL, read_only=True,
-            description='true: run the campaign (push models, start batches); false: '
-                        'passive, record and re-estimate what the graph (a replay) says'))
+        declare(self, 'out_dir', '', 'campaign output folder: batch_NNN.mcap, summary.json, '
+                'trajectories/', read_only=True)
+        declare(self, 'end_timeout_s', 10.0,
+                "wall seconds to wait for a batch's last messages after its END")
+        declare(self, 'service_timeout_s', 30.0,
+                'wall seconds to wait for the plant and MPC services')
+        declare(self, 'supervise', True, 'true: run the campaign (push models, start batches); '
+                'false: passive, record and re-estimate what the graph (a replay) says',
+                read_only=True)
         checks = {'end_timeout_s': (lambda v: v > 0, 'must be > 0'),
                   'service_timeout_s': (lambda v: v > 0, 'must be > 0')}
         enforce(self, checks)

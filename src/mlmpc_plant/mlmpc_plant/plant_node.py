@@ -15,7 +15,6 @@ import sys
 import time
 
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock as RosClock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -27,7 +26,7 @@ from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import measurement_to_msg, stamp
-from mlmpc_ros.params import declare_config, enforce
+from mlmpc_ros.params import declare, declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 TIMING_MODES = ('lockstep', 'realtime')
@@ -41,19 +40,14 @@ class PlantNode(Node):
     def __init__(self):
         super().__init__('plant')
         self.cfg = declare_config(self)
-        self.declare_parameter('timing_mode', 'lockstep', ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, description='lockstep | realtime',
-            additional_constraints='one of: ' + ', '.join(TIMING_MODES)))
-        self.declare_parameter('input_timeout_s', 5.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='lockstep: wall seconds to wait for an input before holding the last'))
-        self.declare_parameter('rate_factor', 1.0, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE,
-            description='realtime: sim seconds per wall second'))
-        self.declare_parameter('min_measurement_subscribers', 2, ParameterDescriptor(
-            type=ParameterType.PARAMETER_INTEGER,
-            description='a batch starts only once this many readers (MPC, learner) are '
-                        'matched on the measurement topic, so sample 0 reaches them'))
+        declare(self, 'timing_mode', 'lockstep', 'lockstep | realtime',
+                constraints='one of: ' + ', '.join(TIMING_MODES))
+        declare(self, 'input_timeout_s', 5.0,
+                'lockstep: wall seconds to wait for an input before holding the last')
+        declare(self, 'rate_factor', 1.0, 'realtime: sim seconds per wall second')
+        declare(self, 'min_measurement_subscribers', 2,
+                'a batch starts only once this many readers (MPC, learner) are matched on '
+                'the measurement topic, so sample 0 reaches them')
         checks = {
             'timing_mode': (lambda v: v in TIMING_MODES and not self.running,
                             f'must be one of {TIMING_MODES}, and not changed mid-batch'),

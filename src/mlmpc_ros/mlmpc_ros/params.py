@@ -7,14 +7,25 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParameters
 from mlmpc_core.config import ConfigError, load_config
 
 
+_TYPES = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+          float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING,
+          list: ParameterType.PARAMETER_STRING_ARRAY}
+
+
+def declare(node, name: str, default, description: str, *, read_only: bool = False,
+            constraints: str = ''):
+    """Declare a parameter with a descriptor whose type follows the default's."""
+    return node.declare_parameter(name, default, ParameterDescriptor(
+        type=_TYPES[type(default)], read_only=read_only, description=description,
+        additional_constraints=constraints))
+
+
 def declare_config(node) -> dict:
     """Declare `config_file` / `overrides` (read-only) and return the loaded config."""
-    node.declare_parameter('config_file', '', ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING, read_only=True,
-        description='campaign config YAML (mlmpc_core.config keys); empty = defaults'))
-    node.declare_parameter('overrides', [''], ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-        description='key=value overrides applied after config_file'))
+    declare(node, 'config_file', '', 'campaign config YAML (mlmpc_core.config keys); '
+            'empty = defaults', read_only=True)
+    declare(node, 'overrides', [''], 'key=value overrides applied after config_file',
+            read_only=True)
     path = node.get_parameter('config_file').value or None
     overrides = [o for o in node.get_parameter('overrides').value if o]
     try:

@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from ..config import n_samples, theta_for_batch
 from ..data import Measurement
+from .guards import check_next_sample, check_truth_batch, one_finite_input
 
 KELVIN = 273.15
 
@@ -44,15 +45,6 @@ def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
     h = p['dHV_MCp']
     return np.array([[-theta - h * dr_dT, -h * dr_dCA],
                      [-dr_dT, -dr_dCA]])
-
-
-def _as_input(u) -> float:
-    arr = np.asarray(u, dtype=float).reshape(-1)
-    if arr.size != 1:
-        raise ValueError(f'reactor input must be a scalar or shape (1,), got shape {arr.shape}')
-    if not np.isfinite(arr[0]):
-        raise ValueError(f'reactor input is not finite: {arr[0]!r}')
-    return float(arr[0])
 
 
 class ReactorPlant:
@@ -113,11 +105,8 @@ class ReactorPlant:
         return self._measure()
 
     def step(self, u) -> Measurement:
-        if self.batch is None:
-            raise RuntimeError('step() before start_batch()')
-        if self.k >= self.n_samples:
-            raise RuntimeError(f'batch {self.batch} already has all {self.n_samples} samples')
-        tj = _as_input(u)
+        check_next_sample(self)
+        tj = one_finite_input(u, 'reactor input')
         p, theta = self.p, self.theta
         sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k], method=self.method,
                         jac=reactor_jacobian, args=(tj, theta, p),
@@ -133,9 +122,7 @@ class ReactorPlant:
     def truth(self, batch: int) -> dict:
         """True theta, true reaction heat d at each sample start and noise-free states of
         the last simulated batch (samples not simulated yet are NaN). Figures only."""
-        if batch != self.batch:
-            raise ValueError(f'truth is kept for the last simulated batch {self.batch}, '
-                             f'not batch {batch}')
+        check_truth_batch(self, batch)
         x = self._x_true.copy()
         return {'theta': float(self.theta),
                 'd': reaction_heat(x[:-1, 0], x[:-1, 1], self.p),

@@ -14,6 +14,7 @@ from scipy.integrate import solve_ivp
 
 from ...config import n_samples
 from ...data import Measurement
+from ..guards import check_next_sample, check_truth_batch, one_finite_input
 from .column import I_NR, I_TR, NY, RbdColumn
 from .kinetics import SPECIES
 
@@ -102,14 +103,8 @@ class RbdPlant:
         return self._measure()
 
     def step(self, u) -> Measurement:
-        if self.batch is None:
-            raise RuntimeError('step() before start_batch()')
-        if self.k >= self.n_samples:
-            raise RuntimeError(f'batch {self.batch} already has all {self.n_samples} samples')
-        arr = np.asarray(u, dtype=float).reshape(-1)
-        if arr.size != 1 or not np.isfinite(arr[0]):
-            raise ValueError(f'RBD input must be one finite heat flow [kW], got {u!r}')
-        self.col.Q = float(arr[0])
+        check_next_sample(self)
+        self.col.Q = one_finite_input(u, 'RBD input (heat flow, kW)')
         self.col.L_set = float(self.reflux[self.k])
         sol = solve_ivp(self.col.rhs, (0.0, self.dt_s), self._Y[self.k], method='BDF',
                         vectorized=True, rtol=self.p['rtol'], atol=self.p['atol'],
@@ -121,7 +116,7 @@ class RbdPlant:
         # restart the next sample with the last accepted step (capped): BDF's own initial
         # step guess is tiny and costs ~10 steps per sample
         self._h = float(min(np.diff(sol.t)[-1], self.dt_s / 4)) if sol.t.size > 1 else None
-        self._u[self.k] = arr[0]
+        self._u[self.k] = self.col.Q
         self.k += 1
         self._Y[self.k] = sol.y[:, -1]
         m = self._measure()
@@ -132,9 +127,7 @@ class RbdPlant:
     def truth(self, batch: int) -> dict:
         """The plant's own terms of Eq. 26 at the sample starts, in the MPC's units
         (theta 1/min, alpha K/(kW min), d K/min), and the true states. Figures only."""
-        if batch != self.batch:
-            raise ValueError(f'truth is kept for the last simulated batch {self.batch}, '
-                             f'not batch {batch}')
+        check_truth_batch(self, batch)
         K = self.n_samples
         done = np.isfinite(self._Y[:K, 0])
         terms = {k: np.full(K, np.nan) for k in ('theta', 'alpha', 'd', 'd_L', 'd_r', 'd_V')}

@@ -1,0 +1,29 @@
+"""Checks every batch plant makes at its interface (reactor and RBD alike)."""
+from __future__ import annotations
+
+import numpy as np
+
+
+def check_next_sample(plant) -> None:
+    """step() is allowed: a batch was started and has samples left."""
+    if plant.batch is None:
+        raise RuntimeError('step() before start_batch()')
+    if plant.k >= plant.n_samples:
+        raise RuntimeError(f'batch {plant.batch} already has all {plant.n_samples} samples')
+
+
+def one_finite_input(u, what: str) -> float:
+    """The single manipulated input as a float; `what` names it in the error."""
+    arr = np.asarray(u, dtype=float).reshape(-1)
+    if arr.size != 1:
+        raise ValueError(f'{what} must be a scalar or shape (1,), got shape {arr.shape}')
+    if not np.isfinite(arr[0]):
+        raise ValueError(f'{what} is not finite: {arr[0]!r}')
+    return float(arr[0])
+
+
+def check_truth_batch(plant, batch: int) -> None:
+    """Truth is kept for the last simulated batch only."""
+    if batch != plant.batch:
+        raise ValueError(f'truth is kept for the last simulated batch {plant.batch}, '
+                         f'not batch {batch}')
