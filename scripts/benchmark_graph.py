@@ -18,7 +18,7 @@ import numpy as np
 
 from mlmpc_bringup.campaign import run_ros
 from mlmpc_core.config import load_config
-from mlmpc_learner.batch_log import read_batch_log
+from mlmpc_learner.bag import read_batch_log
 from mlmpc_ros import names
 
 REPO = Path(__file__).resolve().parents[1]

@@ -61,7 +61,7 @@ def main(argv=None) -> int:
     ap.add_argument('--push', action='store_true', help='send the last estimate to the MPC')
     ap.add_argument('--timeout', type=float, default=10.0, help='--push: seconds to wait')
     args = ap.parse_args(argv)
-    from mlmpc_learner.batch_log import BatchLogError, read_batch_log
+    from mlmpc_learner.bag import BatchLogError, read_batch_log
     from mlmpc_learner.log_tools import (estimate_from_log, find_config, log_batch,
                                          log_paths, write_estimates)
     paths = log_paths(args.logs, finished_only=True)

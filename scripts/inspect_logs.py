@@ -56,9 +56,8 @@ def main(argv=None) -> int:
     ap.add_argument('--json', action='store_true', help='print the reports as JSON')
     args = ap.parse_args(argv)
     try:
-        from mlmpc_learner.batch_log import BatchLogError
-        from mlmpc_learner.log_tools import (find_config, figures_from_logs, inspect_log,
-                                             log_paths, salvage_log)
+        from mlmpc_learner.bag import BatchLogError, salvage_log
+        from mlmpc_learner.log_tools import find_config, figures_from_logs, inspect_log, log_paths
     except ImportError as exc:
         print(f'inspect: needs the built workspace (scripts/setup.sh; source '
               f'scripts/env.sh): {exc}', file=sys.stderr)

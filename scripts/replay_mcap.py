@@ -19,7 +19,7 @@ import rclpy
 from rclpy.node import Node
 
 from mlmpc_interfaces.msg import BatchEvent
-from mlmpc_learner.batch_log import BatchLogError
+from mlmpc_learner.bag import BatchLogError
 from mlmpc_learner.log_tools import PASSIVE_FRAME, log_paths
 from mlmpc_learner.replay import ReplayError, Replayer, load_messages, parse_remaps, \
     use_fast_heartbeat
@@ -116,7 +116,7 @@ def main(argv=None) -> int:
 
 
 def _batch_of_messages(path):
-    from mlmpc_learner.batch_log import read_batch_log
+    from mlmpc_learner.bag import read_batch_log
     from mlmpc_learner.log_tools import log_batch
     return log_batch(read_batch_log(path), path)
 

@@ -2,21 +2,43 @@
 """Run an ML-MPC campaign: offline (the batch loop in one process) or over ROS.
 
     run_campaign.py --config config/reactor_m1.yaml --set batches=4 --offline --out out/m1
+    run_campaign.py --resume --out out/m1     # continue a stopped campaign (ROS mode)
+
+A folder that already holds a campaign is refused unless --resume or --force is given.
+Exit codes: 0 done, 1 the campaign failed, 2 bad config or options (nothing changed),
+130 SIGINT, 128+N another stop signal N.
 """
 import argparse
+import os
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))  # works without a colcon build
+# the run-folder rules are plain Python too (the offline mode applies them); appended,
+# so a built workspace's copy comes first
+sys.path += [str(REPO / 'src' / 'mlmpc_ros'), str(REPO / 'src' / 'mlmpc_bringup')]
 
 from mlmpc_core.config import ConfigError, load_config  # noqa: E402
+from mlmpc_bringup.run_folder import RunFolderError, plan_run, prepare  # noqa: E402
 
 
 def print_progress(batch, n_batches, entry):
-    print(f"batch {batch}/{n_batches}  error_norm={entry['error_norm']:.4f}  "
-          f"qp_median_us={entry['qp_solve_us']['median']:.0f}  "
-          f"fallbacks={entry['fallback_count']}", flush=True)
+    say(f"batch {batch}/{n_batches}  error_norm={entry['error_norm']:.4f}  "
+        f"qp_median_us={entry['qp_solve_us']['median']:.0f}  "
+        f"fallbacks={entry['fallback_count']}")
+
+
+def say(text: str, stream=None) -> None:
+    """Print, even when the terminal is gone (SIGHUP): then the line is dropped and the
+    stream pointed at /dev/null, so exiting does not fail on it either."""
+    stream = stream or sys.stdout
+    try:
+        print(text, file=stream, flush=True)
+    except OSError:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stream.fileno())
+        os.close(devnull)
 
 
 def main(argv=None) -> int:
@@ -28,23 +50,69 @@ def main(argv=None) -> int:
     ap.add_argument('--offline', action='store_true',
                     help='run the batch loop in this process (no ROS)')
     ap.add_argument('--out', required=True, help='output folder')
+    folder = ap.add_mutually_exclusive_group()
+    folder.add_argument('--resume', action='store_true',
+                        help='continue the campaign in --out after its last complete batch '
+                             '(with the folder\'s config.yaml; a config given must equal it)')
+    folder.add_argument('--force', action='store_true',
+                        help='delete the campaign files in --out first and start afresh')
+    ap.add_argument('--key-file', metavar='PATH',
+                    help='ROS mode: the campaign key (hex, mode 0600) instead of a new '
+                         '<out>/campaign.key')
+    ap.add_argument('--no-respawn', action='store_true',
+                    help='ROS mode: a node that dies ends the campaign (default: restart it)')
+    ap.add_argument('--max-restarts', type=int, default=3, metavar='N',
+                    help='ROS mode: restarts per node before giving up (default 3)')
     ap.add_argument('--timing', choices=('lockstep', 'realtime'), default='lockstep',
                     help='ROS mode: plant timing (default lockstep: deterministic sim time)')
     ap.add_argument('--rate-factor', type=float, default=None,
                     help='ROS realtime mode: sim seconds per wall second')
+    ap.add_argument('--param', action='append', default=[], metavar='NODE.NAME=VALUE',
+                    help='ROS mode: a node parameter, e.g. --param plant.safe_input=20.0 or '
+                         '--param learner.sample_timeout_s=5 (repeatable; each node checks '
+                         'its own)')
+    ap.add_argument('--hmi', action='store_true',
+                    help='ROS mode: also serve the operator screen on http://127.0.0.1:PORT/ '
+                         '(docs/OPERATIONS.md)')
+    ap.add_argument('--hmi-port', type=int, default=8088, metavar='PORT',
+                    help='port of the operator screen (default 8088)')
     args = ap.parse_args(argv)
+    if args.max_restarts < 0:
+        ap.error('--max-restarts must be >= 0')
+    if args.hmi and (args.offline or not 0 < args.hmi_port < 65536):
+        ap.error('--hmi needs ROS mode and a --hmi-port in 1..65535')
     try:
-        cfg = load_config(args.config, args.set)
+        # resume with neither --config nor --set: the folder's config.yaml
+        given = None if args.resume and not args.config and not args.set \
+            else load_config(args.config, args.set)
     except ConfigError as exc:
         print(f'config error: {exc}', file=sys.stderr)
         return 2
     out = Path(args.out)
+    if args.offline and args.resume:
+        print('--resume is not supported offline (an offline campaign is one process: '
+              'run it again with --force)', file=sys.stderr)
+        return 2
+    # Decided before anything is written: a refused run leaves the folder as it was.
+    try:
+        plan = plan_run(out, given, resume=args.resume, force=args.force)
+    except RunFolderError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    cfg = plan.cfg
+    if plan.mode == 'complete':
+        print(f'the campaign in {plan.out_dir} is already complete ({len(plan.done)} of '
+              f'{cfg["batches"]} batches); nothing to do')
+        return 0
     if args.offline:
         from mlmpc_core.campaign import run_offline
+        if plan.mode == 'force':
+            from mlmpc_bringup.run_folder import remove_campaign
+            remove_campaign(plan.out_dir)
         entries = run_offline(cfg, out, progress=print_progress)
     else:
         try:
-            from mlmpc_bringup.campaign import CampaignFailed, run_ros
+            from mlmpc_bringup.campaign import CampaignFailed, Interrupted, run_ros
         except ImportError as exc:
             print(f'ROS mode needs the built workspace: run scripts/setup.sh and '
                   f'source scripts/env.sh ({exc})', file=sys.stderr)
@@ -52,14 +120,34 @@ def main(argv=None) -> int:
         node_params = {'plant': {'timing_mode': args.timing}}
         if args.rate_factor is not None:
             node_params['plant']['rate_factor'] = args.rate_factor
+        for item in args.param:
+            name, sep, value = item.partition('=')
+            node, dot, key = name.partition('.')
+            if not sep or not dot or node not in ('plant', 'mpc', 'learner') or not key:
+                ap.error(f'--param {item!r}: want NODE.NAME=VALUE, NODE one of plant, mpc, '
+                         'learner')
+            node_params.setdefault(node, {})[key] = value
         try:
-            campaign = run_ros(cfg, out, node_params=node_params, progress=print_progress)
+            campaign = prepare(plan, args.key_file)
+        except RunFolderError as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        if plan.resume:
+            last = max(plan.done, default=0)
+            print(f'resuming campaign {campaign.campaign_id} in {plan.out_dir} after batch '
+                  f'{last} ({len(plan.done)} of {cfg["batches"]} done)', flush=True)
+        try:
+            campaign = run_ros(cfg, out, node_params=node_params, progress=print_progress,
+                               campaign=campaign, resume=plan.resume,
+                               respawn=not args.no_respawn, max_restarts=args.max_restarts,
+                               notify=say, hmi_port=args.hmi_port if args.hmi else None)
         except CampaignFailed as exc:
-            print(f'campaign failed: {exc}', file=sys.stderr)
+            say(f'campaign failed: {exc}', sys.stderr)
             return 1
-        except KeyboardInterrupt:
-            print('interrupted: all nodes stopped; finished batch logs are complete', flush=True)
-            return 130
+        except Interrupted as exc:
+            say(f'interrupted: {exc.signal_name}: all nodes stopped; finished batch logs are '
+                f'complete')
+            return exc.exit_code
         entries = campaign['batches']
         lat = [e['loop_latency_ms']['p99'] for e in entries if e.get('loop_latency_ms')]
         print(f"graph: {campaign['wall_s']:.1f} s wall, loop latency p99 max "

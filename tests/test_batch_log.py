@@ -25,9 +25,9 @@ from rclpy.qos import (  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement  # noqa: E402
-from mlmpc_learner.batch_log import (  # noqa: E402
+from mlmpc_learner.bag import (  # noqa: E402
     BatchLogError, BatchLogWriter, message_definition, qos_metadata, qos_profile_dict,
-    read_batch_log, type_hash)
+    read_batch_log, salvage_log, scan_mcap, type_hash)
 
 MEAS, CTRL, EVENT = '/plant/measurement', '/controller/input', '/plant/batch_event'
 TYPES = {MEAS: 'mlmpc_interfaces/msg/Measurement', CTRL: 'mlmpc_interfaces/msg/ControlInput',
@@ -77,7 +77,10 @@ def build_messages(batch):
     for k in range(K):
         tk = T0 + 10 + k * DT
         t, y, x = meas_values(k)
-        m = Measurement(batch=batch, sample=k, t=t, y=y, x=x)
+        # u_applied filled: rclpy's serialize_message pads an empty float64[] with bytes
+        # a strict reader (rosbags) refuses; what DDS delivers to the recorder is exact
+        m = Measurement(batch=batch, sample=k, t=t, y=y, x=x, u_applied=[1.0],
+                        input_status=Measurement.INPUT_FRESH)
         m.header.stamp.sec, m.header.stamp.nanosec = stamp(tk)
         m.header.frame_id = 'reactor'
         out.append((MEAS, tk, tk - 100, serialize_message(m)))
@@ -328,7 +331,7 @@ def test_mcap_summary_has_ros2_layout(batch_log):
 CHILD = '''
 import sys, time
 sys.path.insert(0, sys.argv[1])
-from mlmpc_learner.batch_log import BatchLogWriter
+from mlmpc_learner.bag import BatchLogWriter
 assert 'rclpy' not in sys.modules   # the module must stay usable without ROS
 w = BatchLogWriter(sys.argv[2], batch=3, chunk_size=2048, compression='none')
 w.add_topic('/plant/measurement', 'mlmpc_interfaces/msg/Measurement', {'depth': 10})
@@ -420,3 +423,148 @@ def test_writer_refuses_misuse_and_abort_keeps_final_name_free(tmp_path):
     log = read_batch_log(tmp_path / 'd.mcap')
     assert log['topics'] == {MEAS: {'type': TYPES[MEAS], 'messages': []}}
     assert log['metadata']['message_count'] == 0
+
+
+# ------------------------------------------------- clean stop, scan of damaged files
+
+def write_log(path, batch=5, chunk_size=2048, compression='zstd'):
+    """A log of build_messages(batch) in small chunks; (messages, chunk index records)."""
+    from mcap.reader import make_reader
+    msgs = build_messages(batch)
+    with BatchLogWriter(path, batch=batch, chunk_size=chunk_size,
+                        compression=compression) as w:
+        for topic in (MEAS, CTRL, EVENT):
+            w.add_topic(topic, TYPES[topic], QOS[topic])
+        for topic, log_t, pub_t, data in msgs:
+            w.write(topic, data, log_t, pub_t)
+    with open(path, 'rb') as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes,
+                        key=lambda c: c.chunk_start_offset)
+    assert len(chunks) > 5
+    return msgs, chunks
+
+
+def scanned(res):
+    topic = {cid: ch[0] for cid, ch in res.channels.items()}
+    return [(topic[cid], lt, pt, data) for cid, lt, pt, data in res.messages]
+
+
+def in_chunks(msgs, chunks):
+    """The messages (written in log-time order) that ``chunks`` hold."""
+    last = max((c.message_end_time for c in chunks), default=-1)
+    return [m for m in msgs if m[1] <= last]
+
+
+def test_close_incomplete_keeps_every_message_under_the_tmp_name(tmp_path):
+    from rosbags.highlevel import AnyReader
+    path = tmp_path / 'batch_0005.mcap'
+    msgs = build_messages(5)[:333]   # stopped mid-batch, inside a chunk
+    w = BatchLogWriter(path, batch=5, chunk_size=2048)
+    for topic in (MEAS, CTRL, EVENT):
+        w.add_topic(topic, TYPES[topic], QOS[topic])
+    for topic, log_t, pub_t, data in msgs:
+        w.write(topic, data, log_t, pub_t)
+    tmp = w.close_incomplete('SIGTERM')
+    assert tmp == w.tmp_path and w.close_incomplete('again') == tmp
+    assert sorted(p.name for p in tmp_path.iterdir()) == [tmp.name]   # never the final name
+    with pytest.raises(BatchLogError, match='already incomplete'):
+        w.close()
+
+    log = read_batch_log(tmp)
+    got = [(t, lt, pt) for t, v in log['topics'].items() for lt, pt, _ in v['messages']]
+    assert sorted(got, key=lambda m: m[1]) == [m[:3] for m in msgs]
+    assert log['metadata']['message_count'] == len(msgs)
+    custom = log['metadata']['custom_data']
+    assert (custom['incomplete'], custom['incomplete_reason']) == ('true', 'SIGTERM')
+    assert log['metadata']['relative_file_paths'] == [tmp.name]
+    for k, (_, _, m) in enumerate(log['topics'][MEAS]['messages']):
+        check_measurement(m, k, batch=5)
+    assert scan_mcap(tmp).complete
+
+    # rosbags picks the storage by the suffix: the same bytes under a .mcap name.
+    alias = tmp_path / 'alias' / 'incomplete.mcap'
+    alias.parent.mkdir()
+    shutil.copy(tmp, alias)
+    counts = {}
+    with AnyReader([alias]) as reader:
+        for conn, log_time, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == CTRL:
+                check_control(reader.deserialize(raw, conn.msgtype), counts[CTRL] - 1)
+    assert counts == {t: sum(1 for m in msgs if m[0] == t) for t in TYPES}
+
+    # An exception inside the with-block finishes the file the same way.
+    with pytest.raises(RuntimeError):
+        with BatchLogWriter(tmp_path / 'e.mcap', batch=6, chunk_size=2048) as w2:
+            w2.add_topic(MEAS, TYPES[MEAS], QOS[MEAS])
+            for topic, log_t, pub_t, data in msgs:
+                if topic == MEAS:
+                    w2.write(topic, data, log_t, pub_t)
+            raise RuntimeError('node died')
+    log = read_batch_log(tmp_path / 'e.mcap.tmp')
+    assert len(log['topics'][MEAS]['messages']) == sum(1 for m in msgs if m[0] == MEAS)
+    assert log['metadata']['custom_data']['incomplete_reason'] == 'RuntimeError: node died'
+    assert not (tmp_path / 'e.mcap').exists()
+
+
+def test_scan_of_a_cut_file_keeps_exactly_the_complete_chunks(tmp_path):
+    path = tmp_path / 'batch_0005.mcap'
+    msgs, chunks = write_log(path)
+    good = path.read_bytes()
+    whole = scan_mcap(path)
+    assert whole.complete and whole.reason == '' and whole.chunks == len(chunks)
+    assert scanned(whole) == msgs
+    ends = [c.chunk_start_offset + c.chunk_length for c in chunks]
+    cuts = sorted({0, 3, 8, 9, 20} | set(range(0, len(good), 151))
+                  | {e + d for e in ends for d in (-1, 0, 1)} | {len(good) - 1})
+    cut = tmp_path / 'cut.mcap'
+    for n in cuts:
+        cut.write_bytes(good[:n])
+        res = scan_mcap(cut)
+        done = [c for c, e in zip(chunks, ends) if e <= n]
+        assert not res.complete and res.reason, n
+        assert not res.reason.startswith(('corrupt', 'not an MCAP')), (n, res.reason)
+        assert res.chunks == len(done), (n, res.reason)
+        assert scanned(res) == in_chunks(msgs, done), (n, res.reason)
+        assert res.stop_offset <= n
+        if done:
+            assert res.stop_offset >= max(e for e in ends if e <= n)
+        if n in ends or n == len(good) - 1:   # salvage is slower: at the chunk ends
+            out = salvage_log(cut)
+            assert out['messages'] == len(in_chunks(msgs, done))
+            log = read_batch_log(out['out'])
+            assert log['metadata']['message_count'] == out['messages']
+            assert log['metadata']['custom_data']['salvaged_from'] == 'cut.mcap'
+            out['out'].unlink()
+        elif not done:
+            with pytest.raises(BatchLogError, match='nothing salvageable'):
+                salvage_log(cut)
+
+
+@pytest.mark.parametrize('compression', ['none', 'zstd'])
+def test_scan_stops_at_a_flipped_byte_in_a_chunk(tmp_path, compression):
+    path = tmp_path / 'batch_0005.mcap'
+    msgs, chunks = write_log(path, compression=compression)
+    good = path.read_bytes()
+    bad = tmp_path / 'bad.mcap'
+    hit = chunks[3]
+    for pos in (hit.chunk_start_offset + hit.chunk_length // 2,
+                hit.chunk_start_offset + hit.chunk_length - 1):
+        damaged = bytearray(good)
+        damaged[pos] ^= 0x5A
+        bad.write_bytes(bytes(damaged))
+        res = scan_mcap(bad)
+        assert not res.complete and res.reason.startswith('corrupt'), res.reason
+        if compression == 'none':   # zstd may fail to decompress before the CRC check
+            assert 'crc' in res.reason.lower(), res.reason
+        assert f'Chunk record at byte {hit.chunk_start_offset}' in res.reason, res.reason
+        assert res.stop_offset == hit.chunk_start_offset
+        assert res.chunks == 3 and scanned(res) == in_chunks(msgs, chunks[:3])
+    # A damaged opcode: StreamReader would skip the record; the scan stops there.
+    damaged = bytearray(good)
+    damaged[hit.chunk_start_offset] = 0xF9
+    bad.write_bytes(bytes(damaged))
+    res = scan_mcap(bad)
+    assert 'unknown record opcode 0xf9' in res.reason and res.reason.startswith('corrupt')
+    assert res.stop_offset == hit.chunk_start_offset
+    assert scanned(res) == in_chunks(msgs, chunks[:3])

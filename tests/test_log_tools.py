@@ -21,7 +21,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from mlmpc_bringup.campaign import node_argv  # noqa: E402
 from mlmpc_bringup.processes import Children  # noqa: E402
 from mlmpc_core.summary import load_campaign  # noqa: E402
-from mlmpc_learner.batch_log import read_batch_log  # noqa: E402
+from mlmpc_learner.bag import read_batch_log  # noqa: E402
 from mlmpc_learner.log_tools import model_from_log, read_estimates  # noqa: E402
 from mlmpc_learner.replay import message_class  # noqa: E402
 
@@ -37,9 +37,10 @@ def script(name, *args, timeout=60):
 
 
 def rosbags_counts(path: Path) -> dict:
+    """Messages per topic as rosbags reads them; every channel of the file, empty ones too."""
     from rosbags.highlevel import AnyReader
-    counts: dict = {}
     with AnyReader([path]) as reader:
+        counts: dict = {conn.topic: 0 for conn in reader.connections}
         for conn, _, _ in reader.messages():
             counts[conn.topic] = counts.get(conn.topic, 0) + 1
     return counts
@@ -257,7 +258,7 @@ def test_corrupt_bytes_never_crash_the_tools(campaign, tmp_path):
 KILLED_WRITER = '''
 import sys, time
 from mcap.reader import make_reader
-from mlmpc_learner.batch_log import BatchLogWriter, parse_qos_metadata
+from mlmpc_learner.bag import BatchLogWriter, parse_qos_metadata
 src, dst = sys.argv[1], sys.argv[2]
 with open(src, 'rb') as fh:
     reader = make_reader(fh)

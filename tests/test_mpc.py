@@ -116,7 +116,7 @@ def test_osqp_solution_matches_slsqp(k):
         np.testing.assert_allclose(z_osqp[Nk:], z_osqp[Nk - 1], atol=1e-6)
 
 
-def test_bounds_hold_over_batches_and_no_resetup():
+def test_bounds_hold_over_batches_and_one_setup_per_batch():
     cfg = _cfg()
     plant = make_plant(cfg)
     mpc = MlMpc(cfg)
@@ -127,8 +127,11 @@ def test_bounds_hold_over_batches_and_no_resetup():
         ys, us, u_prev, results = _run_batch(cfg, mpc, plant, model, batch)
         _assert_bounds(cfg, us, u_prev)
         if prob is None:
-            prob, nnz = mpc._prob, (mpc.P_nnz, mpc.A_nnz)
-        assert mpc._prob is prob and mpc.setup_count == 1  # one OSQP setup, shrinking included
+            nnz = (mpc.P_nnz, mpc.A_nnz)
+        # one OSQP setup per batch (no solver state crosses batches), none within a batch:
+        # shrinking horizon included
+        assert mpc._prob is not prob and mpc.setup_count == batch
+        prob = mpc._prob
         st = mpc.stats()
         assert st['samples'] == K and st['fallback_count'] == 0
         assert st['qp_solve_us']['median'] > 0

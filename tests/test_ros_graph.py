@@ -241,10 +241,10 @@ def test_bad_model_updates_are_rejected_and_old_model_runs(graph_without_learner
     node.create_subscription(ControlInput, names.CONTROL_INPUT, inputs.append, qos.SAMPLE)
     start = node.create_client(StartBatch, names.START_BATCH)
     deadline = time.monotonic() + 20
-    res = _call(node, start, StartBatch.Request(batch=1, scenario_json=''))
+    res = _call(node, start, StartBatch.Request(batch=1, attempt=1, scenario_json=''))
     while res.reason.startswith('waiting') and time.monotonic() < deadline:
         time.sleep(0.1)  # the plant starts only once the MPC hears its measurements
-        res = _call(node, start, StartBatch.Request(batch=1, scenario_json=''))
+        res = _call(node, start, StartBatch.Request(batch=1, attempt=1, scenario_json=''))
     assert res.accepted and res.n_samples == K, res.reason
     deadline = time.monotonic() + 60
     while len(inputs) < K and time.monotonic() < deadline:
@@ -262,7 +262,8 @@ def test_bad_model_updates_are_rejected_and_old_model_runs(graph_without_learner
 
 def test_non_finite_measurement_never_reaches_the_qp(tmp_path):
     """This process plays the plant: a NaN measurement gets the held last input back,
-    flagged as fallback, and is counted by the MPC."""
+    flagged as fallback, and is counted by the MPC; a wrongly shaped one is dropped and
+    counted, and changes nothing (the same sample, well formed, is then answered)."""
     from mlmpc_bringup.campaign import node_argv, write_config
     from mlmpc_bringup.processes import Children
     from mlmpc_interfaces.msg import ControlInput, Measurement
@@ -283,21 +284,24 @@ def test_non_finite_measurement_never_reaches_the_qp(tmp_path):
                    or node.count_publishers(names.CONTROL_INPUT) == 0) \
                     and time.monotonic() < deadline:
                 rclpy.spin_once(node, timeout_sec=0.05)
-            samples = [[20.0], [float('nan')], [20.1, 5.0], [20.2]]
-            for k, y in enumerate(samples):
-                pub.publish(Measurement(batch=1, sample=k, t=0.2 * k, y=y, x=y + [0.9]))
-                deadline = time.monotonic() + 10
-                while len(inputs) <= k and time.monotonic() < deadline:
+            samples = [(0, [20.0]), (1, [float('nan')]), (2, [20.1, 5.0]), (2, [20.1]),
+                       (3, [20.2])]
+            for k, y in samples:
+                n = len(inputs)
+                pub.publish(Measurement(batch=1, attempt=1, sample=k, t=0.2 * k, y=y,
+                                        x=y + [0.9]))
+                deadline = time.monotonic() + (1.0 if len(y) != 1 else 10)
+                while len(inputs) <= n and time.monotonic() < deadline:
                     rclpy.spin_once(node, timeout_sec=0.05)
                 children.check_alive()
             assert [m.sample for m in inputs] == [0, 1, 2, 3]
-            assert not inputs[0].fallback and not inputs[3].fallback
-            for bad in (1, 2):  # NaN, then a wrongly shaped output vector
-                assert inputs[bad].fallback and inputs[bad].status.startswith('fallback')
-                assert inputs[bad].u == inputs[bad - 1].u
+            assert not inputs[0].fallback and not inputs[2].fallback and not inputs[3].fallback
+            assert inputs[1].fallback and inputs[1].status.startswith('fallback')
+            assert inputs[1].u == inputs[0].u
             status = _call(node, node.create_client(GetStatus, names.status_service('mpc')),
                            GetStatus.Request())
-            assert status.rejected_measurements == 2
+            assert status.rejected_measurements == 1
+            assert json.loads(status.detail_json)['dropped'] == 1
     finally:
         node.destroy_node()
         rclpy.shutdown()
@@ -341,7 +345,7 @@ def _start_launcher(out: Path, *overrides: str) -> subprocess.Popen:
     argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out), '--set', 'batches=50',
             '--set', 'plant.batch_minutes=8.0', '--set', 'output.figures=false']
     for o in overrides:
-        argv += ['--set', o]
+        argv += [o] if o.startswith('--') else ['--set', o]
     return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
@@ -401,7 +405,7 @@ def test_ctrl_c_stops_every_node_and_keeps_finished_logs(tmp_path):
 
 
 def test_node_crash_ends_the_campaign_with_a_clear_message(tmp_path):
-    proc = _start_launcher(tmp_path)
+    proc = _start_launcher(tmp_path, '--no-respawn')
     try:
         _wait_for_logs(tmp_path, 1, proc)
         pids = json.loads((tmp_path / 'logs' / 'pids.json').read_text())

@@ -14,6 +14,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/UpdateModel.srv"
   "srv/StartBatch.srv"
   "srv/GetStatus.srv"
+  "srv/GetModel.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -1,15 +1,45 @@
 """Child processes of a launcher or a test: each logged to a file, each ended by its own PID.
 
-No process group is ever signalled: a launcher ends exactly the children it started.
+No process group is ever signalled: a launcher ends exactly the children it started. A
+child also ends when its parent dies, however it dies (SIGKILL included): the kernel
+sends it SIGTERM (Linux parent-death signal), which every node handles like SIGINT.
 """
 from __future__ import annotations
 
+import ctypes
+import json
 import os
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+# Resolved here, before any fork: the child between fork and exec should do as little
+# as it can (the parent has DDS threads).
+_prctl = None
+if sys.platform.startswith('linux'):
+    try:
+        _prctl = ctypes.CDLL(None, use_errno=True).prctl
+        _prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
+                           ctypes.c_ulong]
+        _prctl.restype = ctypes.c_int
+    except (OSError, AttributeError):
+        _prctl = None
+
+
+def _die_with_parent(parent_pid: int):
+    """preexec_fn: SIGTERM this child when the parent dies; exit now if it already has
+    (it died between fork and prctl, so the signal would never come)."""
+    def preexec():
+        if _prctl is not None:
+            _prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent_pid:
+            os._exit(1)
+    return preexec
 
 
 class ChildCrashed(RuntimeError):
@@ -17,23 +47,46 @@ class ChildCrashed(RuntimeError):
 
 
 class Children:
-    """Context manager: children started here are ended on exit, also on error."""
+    """Context manager: children started here are ended on exit, also on error.
 
-    def __init__(self, log_dir: str | Path):
+    pids_file: if given, always holds {name: pid} of the live children (who to look for
+    if the launcher itself is killed hard)."""
+
+    def __init__(self, log_dir: str | Path, pids_file: str | Path | None = None):
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        self.procs: dict[str, subprocess.Popen] = {}
+        self.pids_file = Path(pids_file) if pids_file is not None else None
+        self.procs: dict[str, subprocess.Popen] = {}   # live (as far as we know)
+        self.ended: dict[str, subprocess.Popen] = {}   # ended, not started again
+        self._specs: dict[str, tuple[list[str], dict | None]] = {}
 
-    def start(self, name: str, argv: list[str], env: dict | None = None) -> subprocess.Popen:
+    def start(self, name: str, argv: list[str], env: dict | None = None, *,
+              append: bool = False, banner: str | None = None) -> subprocess.Popen:
+        """append: add to the node's log (a restart, a resume) instead of replacing it;
+        banner: a line written to the log first, to mark where this run begins."""
         if name in self.procs:
             raise ValueError(f'a child named {name!r} is already running')
-        with open(self.log_dir / f'{name}.log', 'wb') as log:
+        with open(self.log_dir / f'{name}.log', 'ab' if append else 'wb') as log:
+            if banner:
+                log.write(f'\n--- {banner} ---\n'.encode())
+                log.flush()
             # Own session: a terminal's Ctrl-C reaches the launcher only, which then
             # ends the children in order (so the learner can close its MCAP file).
             proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
-                                    env={**os.environ, **(env or {})}, start_new_session=True)
+                                    env={**os.environ, **(env or {})}, start_new_session=True,
+                                    preexec_fn=_die_with_parent(os.getpid()))
         self.procs[name] = proc
+        self.ended.pop(name, None)
+        self._specs[name] = (list(argv), env)
+        self._write_pids()
         return proc
+
+    def restart(self, name: str, banner: str | None = None) -> subprocess.Popen:
+        """Start an ended child again with the same argv and environment, log appended."""
+        if name not in self.ended:
+            raise ValueError(f'no ended child named {name!r}')
+        argv, env = self._specs[name]
+        return self.start(name, argv, env, append=True, banner=banner)
 
     def start_python(self, name: str, script: str, *args: str, env: dict | None = None):
         return self.start(name, [sys.executable, script, *args], env)
@@ -43,6 +96,19 @@ class Children:
         text = path.read_text(errors='replace') if path.exists() else ''
         return '\n'.join(text.splitlines()[-tail:]) if tail else text
 
+    def exited(self) -> list[tuple[str, int, int]]:
+        """Children that ended since the last call, as (name, pid, exit code); they move
+        to `ended` (reaped, so no zombie is left) until restarted."""
+        gone = []
+        for name, proc in list(self.procs.items()):
+            code = proc.poll()
+            if code is not None:
+                gone.append((name, proc.pid, code))
+                self.ended[name] = self.procs.pop(name)
+        if gone:
+            self._write_pids()
+        return gone
+
     def check_alive(self) -> None:
         for name, proc in self.procs.items():
             code = proc.poll()
@@ -51,12 +117,13 @@ class Children:
                                    + self.log(name, tail=20))
 
     def stop_all(self, timeout: float = 10.0) -> dict[str, int]:
-        """SIGINT every child (rclpy shuts down cleanly on it), SIGKILL what is left."""
+        """SIGINT every child (each node shuts down cleanly on it), SIGKILL what is left
+        after `timeout`; returns every child's exit code."""
         for proc in self.procs.values():
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
         deadline = time.monotonic() + timeout
-        codes = {}
+        codes = {name: proc.returncode for name, proc in self.ended.items()}
         for name, proc in self.procs.items():
             try:
                 codes[name] = proc.wait(max(0.1, deadline - time.monotonic()))
@@ -64,6 +131,16 @@ class Children:
                 proc.kill()
                 codes[name] = proc.wait(5)
         return codes
+
+    def _write_pids(self) -> None:
+        if self.pids_file is None:
+            return
+        doc = json.dumps({name: proc.pid for name, proc in self.procs.items()})
+        # renamed into place: a reader never sees half a file
+        fd, tmp = tempfile.mkstemp(dir=self.pids_file.parent, prefix='.pids.', suffix='.tmp')
+        with os.fdopen(fd, 'w') as fh:
+            fh.write(doc)
+        os.replace(tmp, self.pids_file)
 
     def __enter__(self):
         return self

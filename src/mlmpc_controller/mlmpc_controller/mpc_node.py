@@ -1,11 +1,22 @@
 """The MPC node: at every measurement it solves the ML-MPC QP (mlmpc_core's OSQP controller)
-and publishes the input with its solve time and status.
+and publishes the proposed input with its solve time and status.
 
-Model updates arrive over `/mpc/update_model`: validated (batch index, length against the
-batch's sample count, finite values, theta bounds), answered accepted or with the reason,
-and applied at the next batch start, never mid-batch. A rejected update changes nothing.
-A measurement that is malformed or not finite never reaches the QP: the controller holds
-its last safe input and counts the event.
+Model updates arrive over `/mpc/update_model`: signed, for the next batch or a new attempt
+of the current one, validated (length against the batch's sample count, finite values,
+theta bounds, the memory inside the input bounds), answered accepted or with the reason,
+and applied at the start of their run, never mid-batch. A rejected update changes nothing.
+With the model comes the batch-to-batch memory: the input the plant applied in the
+previous batch.
+
+Measurements must be signed and fit the run the MPC follows (mlmpc_core.sequence); a
+message that does not is dropped and counted, and never reaches the controller. A
+measurement that is signed but not finite goes to the controller's non-finite path (the
+last safe input, counted). Each measurement also says what the plant applied before it,
+so the controller's last input is the plant's, also after held samples.
+
+A (re)started MPC asks the learner (`/learner/get_model`) where the campaign stands: the
+model and memory of the batch in progress, which it then joins at the plant's next sample.
+When it closes a batch it publishes its counts (REPORT on /mpc/events).
 """
 from __future__ import annotations
 
@@ -13,16 +24,21 @@ import json
 import sys
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from mlmpc_core.config import n_samples
 from mlmpc_core.controllers import control, make_controller, make_learner
-from mlmpc_core.model_check import model_rejection
-from mlmpc_interfaces.msg import ControlInput, Measurement
-from mlmpc_interfaces.srv import GetStatus, UpdateModel
+from mlmpc_core.model_check import memory_rejection, model_rejection
+from mlmpc_core.plants import io_sizes
+from mlmpc_core.sequence import Drops, MeasurementSequence, model_run_rejection
+from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
+from mlmpc_interfaces.srv import GetModel, GetStatus, UpdateModel
 from mlmpc_ros import names, qos
-from mlmpc_ros.convert import control_to_msg, measurement_from_msg, model_from_msg
-from mlmpc_ros.params import declare_config
+from mlmpc_ros.convert import control_to_msg, measurement_from_msg, memory_from_msg, \
+    model_from_msg
+from mlmpc_ros.diagnostics import DiagnosticsPublisher, controller_values
+from mlmpc_ros.params import declare_auth, declare_config
 from mlmpc_ros.spin import run_node
 
 
@@ -30,92 +46,178 @@ class MpcNode(Node):
     def __init__(self):
         super().__init__('mpc')
         self.cfg = declare_config(self)
+        self.auth = declare_auth(self)
         self.method = self.cfg['learner']['method']
         self.K = n_samples(self.cfg)
-        self.ny = 1  # the controlled output: the reactor temperature (both plants)
+        self.ny, self.nu = io_sizes(self.cfg)
         self.controller = make_controller(self.cfg)
         # The model batch 1 runs on if no update arrives in time: the method's initial one.
         self.model = make_learner(self.cfg).initial_model()
-        self.pending = None  # accepted, waits for its batch to start
-        self.batch = 0  # batch running or last run
+        self.pending = None  # (model, u_prev, run): accepted, waits for its run to start
+        self.run = None  # (batch, attempt) running or last run; None before the first
+        self.expected_batch = 1  # before the first run: where the learner says we stand
+        self.synced = False
         self.batch_open = False
+        self.joined_at = None  # sample this MPC joined the run at, when not at 0
+        self.sequence = MeasurementSequence(self.K, self.ny, strict=False)
+        self.drops = Drops()
         self.rejected_measurements = 0
         self.rejected_updates = 0
         self.samples = 0
 
         self.pub = self.create_publisher(ControlInput, names.CONTROL_INPUT, qos.SAMPLE)
+        self.pub_event = self.create_publisher(BatchEvent, names.MPC_EVENT, qos.EVENT)
         self.create_subscription(Measurement, names.MEASUREMENT, self.on_measurement, qos.SAMPLE)
         self.create_service(UpdateModel, names.UPDATE_MODEL, self.on_update_model)
         self.create_service(GetStatus, names.status_service('mpc'), self.on_status)
+        self.diagnostics = DiagnosticsPublisher(self, 'mpc', lambda: {  # /diagnostics, 1 Hz
+            'batch': self.run[0] if self.run else 0, 'sample': self.samples,
+            **controller_values(self.controller.stats() if self.run else {}),
+            'rejected_measurements': self.rejected_measurements, 'dropped': self.drops.total(),
+            'rejected_updates': self.rejected_updates, 'model_batch': self.model.batch})
+        self.sync_client = self.create_client(GetModel, names.GET_MODEL)
+        self.sync_call = None
+        # Wall clock: sim time only moves once a batch runs, and the sync comes before.
+        self.sync_timer = self.create_timer(0.2, self.try_sync,
+                                            clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'mpc: method {self.method}, horizon {self.cfg["mpc"]["horizon"]}, '
                                f'{self.K} samples per batch')
 
+    # --- where the campaign stands -----------------------------------------------------
+    def try_sync(self) -> None:
+        if self.synced or self.run is not None:
+            self.destroy_timer(self.sync_timer)
+            return
+        if self.sync_call is None and self.sync_client.service_is_ready():
+            self.sync_call = self.sync_client.call_async(
+                GetModel.Request(campaign=self.auth.campaign))
+            self.sync_call.add_done_callback(self.on_sync)
+
+    def on_sync(self, future) -> None:
+        self.sync_call = None
+        res = future.result()
+        if res is None or self.synced or self.run is not None:
+            return
+        if not res.ok:  # the campaign has not started: batch 1 comes next
+            self.synced = True
+            return
+        reason = self.auth.rejection(res.model) or self._content_rejection(res.model)
+        if reason:
+            self.drops.add('get_model', reason)
+            self.get_logger().error(f'model from the learner refused: {reason}')
+            return
+        model, u_prev = model_from_msg(res.model), memory_from_msg(res.model)
+        run = (int(res.model.batch), int(res.model.attempt))
+        self.synced = True
+        if res.running:  # rejoin the batch in progress at the plant's next sample
+            self.pending = (model, u_prev, run)
+            self._begin(run)
+            self.joined_at = -1
+            self.get_logger().info(f'joined batch {run[0]} attempt {run[1]} in progress')
+        else:
+            self.pending = (model, u_prev, run)
+            self.expected_batch = run[0]
+            self.get_logger().info(f'synchronised: batch {run[0]} attempt {run[1]} comes next')
+
     # --- model updates ---------------------------------------------------------------
+    def _content_rejection(self, msg) -> str:
+        return (model_rejection(model_from_msg(msg), self.cfg)
+                or memory_rejection(memory_from_msg(msg), self.cfg))
+
     def on_update_model(self, request, response):
-        model = model_from_msg(request.model)
-        reason = model_rejection(model, self.cfg, expected_batch=self.batch + 1)
+        msg = request.model
+        run = (int(msg.batch), int(msg.attempt))
+        reason = self.auth.rejection(msg)
+        if not reason:
+            reason = model_run_rejection(run, self.run, self.expected_batch)
+            if reason and self.run is None and not self.synced:
+                reason += ' (not yet synchronised with the learner)'
+        if not reason:
+            reason = self._content_rejection(msg)
         if reason:
             self.rejected_updates += 1
+            if not reason.endswith('(not yet synchronised with the learner)'):
+                # the other is not a stray: the learner got here first and sends it again
+                self.drops.add('update_model', reason)
             self.get_logger().warn(f'model update rejected: {reason}')
         else:
-            self.pending = model
+            self.pending = (model_from_msg(msg), memory_from_msg(msg), run)
         response.accepted, response.reason = not reason, reason
-        response.pending_batch = self.pending.batch if self.pending is not None else 0
+        response.pending_batch = self.pending[2][0] if self.pending is not None else 0
         return response
 
-    def _begin_batch(self, batch: int) -> None:
-        if self.batch_open:  # the previous batch ended without its last sample
+    def _begin(self, run) -> None:
+        """Start the controller on `run`'s model: the accepted one, else the old one kept."""
+        if self.batch_open:  # the previous run ended without its last sample
             self.controller.end_batch()
-        if self.pending is not None and self.pending.batch == batch:
-            self.model = self.pending
-        else:  # no accepted update for this batch: the old model stays
-            self.model = self.model.copy(batch=batch)
+        u_prev = None
+        if self.pending is not None and self.pending[2] == run:
+            self.model, u_prev, _ = self.pending
+        else:
+            self.model = self.model.copy(batch=run[0])
         self.pending = None
+        if u_prev is not None:
+            self.controller.set_memory(u_prev)
         self.controller.start_batch(self.model)
-        self.batch, self.batch_open, self.samples = batch, True, 0
+        self.run, self.batch_open, self.samples, self.joined_at = run, True, 0, None
+        self.sequence.follow(run)
+
+    def _close(self) -> None:
+        self.controller.end_batch()
+        self.batch_open = False
+        stats = self.controller.stats()
+        detail = {'dropped': self.drops.take(), 'samples': self.samples,
+                  'fallback_count': stats.get('fallback_count', 0),
+                  'joined_at': self.joined_at, 'model_batch': self.model.batch}
+        ev = BatchEvent(batch=self.run[0], attempt=self.run[1], event=BatchEvent.REPORT,
+                        n_samples=self.K, detail_json=json.dumps(detail, default=float))
+        ev.header.stamp = self.get_clock().now().to_msg()
+        self.pub_event.publish(self.auth.sign(ev))
 
     # --- measurements ----------------------------------------------------------------
     def on_measurement(self, msg: Measurement) -> None:
-        if msg.batch != self.batch:
-            if msg.batch != self.batch + 1 or msg.sample != 0:
-                self.rejected_measurements += 1
-                self.get_logger().warn(f'measurement of batch {msg.batch} sample {msg.sample} '
-                                       f'ignored: batch {self.batch + 1} must start at sample 0')
-                return
-            self._begin_batch(msg.batch)
-        if not self.batch_open:
+        reason = self.auth.rejection(msg)
+        batch, attempt, k = int(msg.batch), int(msg.attempt), int(msg.sample)
+        if not reason and self.sequence.opens_run(batch, attempt, k) \
+                and len(msg.y) == self.ny:
+            self._begin((batch, attempt))
+        if not reason:
+            reason = self.sequence.rejection(batch, attempt, k, len(msg.y))
+            if reason.startswith('no run followed'):
+                return  # signed, but of a run this MPC has not joined (yet): not a stray
+        if reason:
+            self.drops.add('measurement', reason)
             return
-        if msg.sample >= self.K:  # the batch's last sample: no input needed
-            self.controller.end_batch()
-            self.batch_open = False
-            return
-        if msg.sample != self.samples:
-            self.rejected_measurements += 1
-            self.get_logger().warn(f'batch {msg.batch}: sample {msg.sample} out of order '
-                                   f'(expected {self.samples}); ignored')
+        self.sequence.accept(k)
+        if self.joined_at == -1:  # joined at sample 0 (a sync that won the race): no gap
+            self.joined_at = k if k > 0 else None
+        if k >= 1 and len(msg.u_applied) == self.nu:
+            self.controller.align(k, float(msg.u_applied[0]))
+        if k >= self.K:  # the batch's last sample: no input needed
+            self._close()
             return
         m = measurement_from_msg(msg)
-        if m.y.shape != (self.ny,):
-            # Malformed: routed to the controller's non-finite path, which holds the last
-            # safe input without touching the QP.
-            self.rejected_measurements += 1
-            m.y = np.full(self.ny, np.nan)
-        elif not np.all(np.isfinite(m.y)) or not np.all(np.isfinite(m.x)):
+        if not np.all(np.isfinite(m.y)) or not np.all(np.isfinite(m.x)):
             self.rejected_measurements += 1
         res = control(self.controller, m)
         self.samples += 1
-        self.pub.publish(control_to_msg(res, msg.batch, msg.sample, msg.header.stamp))
+        out = control_to_msg(res, batch, attempt, k, msg.header.stamp)
+        self.pub.publish(self.auth.sign(out))
 
     def on_status(self, request, response):
         response.node = self.get_fully_qualified_name()
         response.state = 'running' if self.batch_open else 'idle'
-        response.batch, response.sample = self.batch, self.samples
+        response.batch = self.run[0] if self.run else 0
+        response.sample = self.samples
         response.rejected_measurements = self.rejected_measurements
-        stats = self.controller.stats() if self.batch else {}
+        stats = self.controller.stats() if self.run else {}
         response.detail_json = json.dumps({
+            'attempt': self.run[1] if self.run else 0,
             'model_batch': self.model.batch,
-            'pending_batch': self.pending.batch if self.pending is not None else 0,
+            'pending_batch': self.pending[2][0] if self.pending is not None else 0,
             'rejected_updates': self.rejected_updates,
+            'dropped': self.drops.total(),
+            'synced': self.synced,
             'theta_hat_mean': float(np.mean(self.model.theta_hat)),
             'controller': stats}, default=float)
         return response

@@ -59,18 +59,22 @@ def run_batch(plant, ctrl, model: LpvModel, batch: int, reference) -> tuple[Batc
 class CampaignRecorder:
     """Writes summary.json after every batch (atomically) and the batch's .npz."""
 
-    def __init__(self, cfg: dict, out_dir):
+    def __init__(self, cfg: dict, out_dir, entries: list[dict] | None = None):
+        """entries: those of the batches already done (a campaign picked up again)."""
         self.cfg = cfg
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.method = cfg['learner']['method']
-        self.entries: list[dict] = []
+        self.entries: list[dict] = list(entries or [])
+        self.warm_start: dict | None = None  # where batch 1's model and memory came from
 
     def record(self, data: BatchData, model: LpvModel, results: list[ControlResult],
                truth: dict | None = None, ctrl_extra: dict | None = None,
                extra: dict | None = None) -> dict:
         """extra: further top-level fields of the entry (the ROS loop latency, misses)."""
         fields = dict(extra or {})
+        if self.warm_start is not None and data.batch == 1:
+            fields['warm_start'] = self.warm_start
         if ctrl_extra:
             fields['controller'] = ctrl_extra
         entry = batch_entry(data, model, control_stats(results), self.method, fields)
@@ -101,8 +105,14 @@ def run_offline(cfg: dict, out_dir, progress=None) -> list[dict]:
     learner = make_learner(cfg)
     reference = reference_trajectory(cfg)
     assert plant.n_samples == n_samples(cfg)
+    model, origin = learner.initial_model(), None
+    if cfg['learner']['warm_start'] is not None:  # refused (WarmStartError) before any file
+        from .warm_start import load_offline
+        ws = load_offline(cfg)
+        model, origin = ws.model, ws.source
+        ctrl.set_memory(ws.u_prev)
     rec = CampaignRecorder(cfg, out_dir)
-    model = learner.initial_model()
+    rec.warm_start = origin
     B = int(cfg['batches'])
     for batch in range(1, B + 1):
         data, results = run_batch(plant, ctrl, model, batch, reference)

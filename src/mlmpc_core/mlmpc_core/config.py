@@ -13,6 +13,7 @@ from pathlib import Path
 import yaml
 
 METHODS = ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc')
+ADAPTIVE_METHODS = ('m1', 'm1_ls', 'm2', 'none')  # those mpc.online_adaptation works with
 
 DEFAULTS: dict = {
     'batches': 10,
@@ -58,9 +59,28 @@ DEFAULTS: dict = {
                  # no Ruiz scaling: the objective is already divided by its largest weight,
                  # and without it a P update refactorises ~25 us faster
                  'scaling': 0},
+        # within-batch correction of theta_hat from the batch's own measurements
+        # (adaptation.py); false: the QP of every sample is today's
+        'online_adaptation': False,
+        'adaptation': {
+            'meas_std': 0.1,  # degC, the sensor's noise (raised if the batch's data show more)
+            'model_std': 0.01,  # degC per sample, model error besides theta (d_hat)
+            'theta_std0': 0.05,  # 1/min, prior std of the correction at batch start
+            'theta_walk': 1.0e-4,  # 1/min per sample, random walk of the correction
+            'max_rel': 0.7,  # |correction| <= this times the model's mean theta_hat
+            # applied only if beyond z_apply posterior std and dead_rel times mean theta_hat,
+            # while the model explains the data (mean innovation^2 / its variance over
+            # ~window samples below nis_max), and never once held at its bound for a window
+            'z_apply': 3.0, 'dead_rel': 0.1, 'nis_max': 3.0, 'window': 25,
+            'persist': 1,  # samples in a row the data must show it before it is applied
+            'apply_tol': 1.0e-3,  # 1/min, change that is passed on to the QP
+        },
     },
     'learner': {
         'method': 'm1',
+        # a run folder (or {dir: FOLDER, batch: N}): batch 1 runs on its last model and
+        # its MPC memory (warm_start.py); null: batch 1 starts cold
+        'warm_start': None,
         'theta_hat0': 3.0,  # 1/min, poorly chosen on purpose (true 0.09)
         'd_hat0': 0.0,  # K/min
         'theta_min': 0.0, 'theta_max': 5.0,
@@ -281,11 +301,26 @@ def validate(cfg: dict) -> None:
     _number(cfg, 'mpc.osqp.eps_abs', positive=True)
     _number(cfg, 'mpc.osqp.eps_rel', nonneg=True)
     _number(cfg, 'mpc.osqp.max_iter', positive=True, integer=True)
+    if not isinstance(m['online_adaptation'], bool):
+        raise ConfigError("config key 'mpc.online_adaptation' must be true or false, "
+                          f"got {m['online_adaptation']!r}")
+    for key in ('meas_std', 'model_std', 'theta_std0', 'max_rel', 'nis_max'):
+        _number(cfg, f'mpc.adaptation.{key}', positive=True)
+    _number(cfg, 'mpc.adaptation.window', positive=True, integer=True)
+    _number(cfg, 'mpc.adaptation.persist', positive=True, integer=True)
+    for key in ('theta_walk', 'apply_tol', 'z_apply', 'dead_rel'):
+        _number(cfg, f'mpc.adaptation.{key}', nonneg=True)
+    if m['online_adaptation'] and cfg['learner']['method'] not in ADAPTIVE_METHODS:
+        # m3 / ilmpc fit d_hat to their own theta_hat trajectory: a theta-only correction
+        # breaks that pair (docs/LEARNING.md); ilc / nmpc have no theta_hat in the loop
+        raise ConfigError("config key 'mpc.online_adaptation' works with learner.method "
+                          f"{', '.join(ADAPTIVE_METHODS)}, got {cfg['learner']['method']!r}")
 
     ln = cfg['learner']
     if ln['method'] not in METHODS:
         raise ConfigError(f"config key 'learner.method' must be one of {', '.join(METHODS)}, "
                           f"got {ln['method']!r}")
+    _warm_start_key(ln['warm_start'])
     _number(cfg, 'learner.theta_hat0', positive=True)
     _number(cfg, 'learner.d_hat0')
     _number(cfg, 'learner.theta_min', nonneg=True)
@@ -334,6 +369,18 @@ def validate(cfg: dict) -> None:
             isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in tb)):
         raise ConfigError("config key 'output.tracking_batches' must be null or a list of "
                           f'batch numbers >= 1, got {tb!r}')
+
+
+def _warm_start_key(value) -> None:
+    if value is None or (isinstance(value, str) and value):
+        return
+    if isinstance(value, dict) and set(value) <= {'dir', 'batch'} \
+            and isinstance(value.get('dir'), str) and value['dir']:
+        b = value.get('batch')
+        if b is None or (isinstance(b, int) and not isinstance(b, bool) and b >= 1):
+            return
+    raise ConfigError("config key 'learner.warm_start' must be null, a run folder, or "
+                      f'{{dir: FOLDER, batch: N >= 1}}, got {value!r}')
 
 
 def _validate_rbd(cfg: dict) -> None:

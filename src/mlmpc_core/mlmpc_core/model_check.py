@@ -41,3 +41,20 @@ def model_rejection(model: LpvModel, cfg: dict, expected_batch: int | None = Non
     if model.u_ff is None and ln['method'] == 'ilc':
         return 'the ILC controller needs a feed-forward trajectory u_ff'
     return ''
+
+
+def memory_rejection(u_prev, cfg: dict) -> str:
+    """Why a batch-to-batch memory (the previous batch's applied input) must be refused,
+    or '' (None: no memory sent, the controller keeps its own)."""
+    if u_prev is None:
+        return ''
+    K = n_samples(cfg)
+    u = np.asarray(u_prev, dtype=float).reshape(-1)
+    if u.shape != (K,):
+        return f'u_prev has {u.size} values, the batch has {K} samples'
+    if not np.all(np.isfinite(u)):
+        return 'u_prev is not finite'
+    lo, hi = float(cfg['mpc']['u_min']), float(cfg['mpc']['u_max'])
+    if np.any(u < lo) or np.any(u > hi):
+        return f'u_prev outside the input bounds [{lo:g}, {hi:g}]'
+    return ''

@@ -91,6 +91,11 @@ class MlMpc:
         if cfg['plant']['kind'] == 'rbd':
             from .estimators.m1_rbd import nominal_alpha
             self.b_default = nominal_alpha(cfg)
+        self._adapt = None  # within-batch theta correction (adaptation.py); off: None
+        if m.get('online_adaptation'):
+            from .adaptation import ThetaFilter
+            self._adapt = ThetaFilter(cfg)
+            self.adapt_tol = float(m['adaptation']['apply_tol'])
         self._reset_batch_records()
 
     # ---- fixed sparsity pattern -------------------------------------------------------
@@ -182,21 +187,72 @@ class MlMpc:
         self._uprev_pad = np.concatenate([self.u_prev_batch, np.full(N, self.u_prev_batch[-1])])
         self._duprev_pad = np.concatenate([self.du_prev_batch, np.zeros(N)])
         self._reset_batch_records()
-        if self._prob is None:
-            self._setup(model)
+        if self._adapt is not None:
+            self._adapt.reset(theta, d_hat, b_hat)
+            self._adapt_applied, self.adapt_count = 0.0, 0
+        # A fresh solver each batch (one setup, ~0.5 ms): a batch's inputs then depend only
+        # on its model and memory, never on OSQP's warm start and adapted rho from the
+        # batch before, so a resumed campaign or a replaced MPC gives the same numbers.
+        self._setup(model)
 
     def end_batch(self) -> None:
         """Commit this batch's applied u and delta u as the previous batch's.
 
         Samples never computed (a batch stopped early) hold the last applied input."""
-        u = hold_last(self.u_applied, self.u_init)
-        self.u_prev_batch = u
+        self.set_memory(hold_last(self.u_applied, self.u_init))
+
+    def set_memory(self, u_prev) -> None:
+        """The batch-to-batch memory: the previous batch's applied u (delta u is its first
+        difference from u_init). Takes effect at the next start_batch."""
+        u = np.asarray(u_prev, dtype=float).reshape(-1)
+        if u.shape != (self.K,) or not np.all(np.isfinite(u)):
+            raise ValueError(f'u_prev must be {self.K} finite values, got shape {u.shape}')
+        self.u_prev_batch = u.copy()
         self.du_prev_batch = np.diff(np.concatenate([[self.u_init], u]))
 
+    def align(self, k: int, u_last: float) -> None:
+        """Continue at sample k after the plant applied u_last over sample k-1: the plant
+        may have held its own input, or this controller may have been away."""
+        if not 0 < k <= self.K:
+            raise ValueError(f'sample {k} outside 1..{self.K}')
+        self.u_applied[k - 1] = u_last
+        self._u_last = float(u_last)
+        self._next_k = int(k)
+
     def stats(self) -> dict:
-        return {'qp_solve_us': median_p99(self.solve_us),
-                'fallback_count': int(self.fallback_count),
-                'samples': int(self.samples)}
+        out = {'qp_solve_us': median_p99(self.solve_us),
+               'fallback_count': int(self.fallback_count),
+               'samples': int(self.samples)}
+        if self._adapt is not None:
+            out['adaptation'] = {'applied': int(self.adapt_count),
+                                 'delta': float(self._adapt_applied)}
+        return out
+
+    # ---- within-batch adaptation (mpc.online_adaptation) ------------------------------
+    def _adapt_sample(self, k: int, x_k: float, u_last: float) -> None:
+        self._adapt.step(k, x_k, u_last)
+        delta = self._adapt.correction()
+        if abs(delta - self._adapt_applied) <= self.adapt_tol:
+            return
+        theta = self._adapt.trajectory(delta)
+        lo, hi = self._adapt.theta_min, self._adapt.theta_max
+        if not (np.all(np.isfinite(theta)) and theta.min() >= lo and theta.max() <= hi):
+            return  # checked like a model update: an unusable trajectory is not applied
+        self._set_theta(theta)
+        self._adapt_applied = delta
+        self.adapt_count += 1
+
+    def _set_theta(self, theta: np.ndarray) -> None:
+        """The prediction arrays of start_batch for a new theta_hat (same d_hat, b_hat)."""
+        N = self.N
+        th_pad = np.concatenate([theta, np.full(N, theta[-1])])
+        self._s = np.concatenate([[0.0], np.cumsum(th_pad * self.dt)])
+        _, _, bd = zoh(th_pad, self.dt)
+        d_hat = self._adapt.d_hat
+        self._bd_d = bd * np.concatenate([d_hat, np.full(N, d_hat[-1])])
+        b_hat = self._adapt.b_hat
+        if b_hat is not None:
+            self._b_in = bd * np.concatenate([b_hat, np.full(N, b_hat[-1])])
 
     # ---- QP data at sample k ----------------------------------------------------------
     def qp_data(self, k: int, x_k: float, u_last: float) -> dict:
@@ -297,6 +353,8 @@ class MlMpc:
         x_k = _scalar_measurement(y_k)
         u_last = self._u_last
         self.samples += 1
+        if self._adapt is not None:
+            self._adapt_sample(k, x_k, u_last)
         if not np.isfinite(x_k):
             # no state to predict from: hold the last input (inside all bounds)
             u = self._fallback_input(k, u_last, u_last)

@@ -134,6 +134,7 @@ class NmpcController:
         self.u_last = self.u_init
         self.u_applied = np.full(self.K, np.nan)
         self.U_guess = None
+        self.solver = None  # as MlMpc: no solver state carried from the batch before
         self.x_pred = None
         self._solve_us, self._compute_us, self._iters = [], [], []
         self._fallbacks = 0
@@ -295,6 +296,19 @@ class NmpcController:
         last applied input, as in MlMpc)."""
         self.u_prev_batch = hold_last(self.u_applied, self.u_init)
         self.U_guess = None
+
+    def set_memory(self, u_prev) -> None:
+        """As MlMpc.set_memory: the previous batch's applied u, for the next start_batch."""
+        u = np.asarray(u_prev, dtype=float).reshape(-1)
+        if u.shape != (self.K,) or not np.all(np.isfinite(u)):
+            raise ValueError(f'u_prev must be {self.K} finite values, got shape {u.shape}')
+        self.u_prev_batch = u.copy()
+
+    def align(self, k: int, u_last: float) -> None:
+        """As MlMpc.align: the plant applied u_last over sample k-1."""
+        if 0 < k <= self.K:
+            self.u_applied[k - 1] = u_last
+        self.u_last = float(u_last)
 
     def stats(self) -> dict:
         return {'qp_solve_us': median_p99(self._solve_us),

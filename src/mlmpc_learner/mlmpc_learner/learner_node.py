@@ -1,10 +1,15 @@
 """The learner node: records every topic of a batch into one MCAP file per batch, runs the
 configured estimator between batches on the batch read back from that file, pushes the
-model for the next batch to the MPC, and starts the next batch.
+model for the next batch (with the MPC's memory: the input the plant applied) to the MPC,
+and starts the next batch.
 
-It is also the campaign's batch supervisor: a batch is started only after the MPC has
-accepted the model for it, or the learner has explicitly kept the old one (estimator
-failed, or the MPC rejected the update). Campaign progress goes out on /learner/events.
+It wires the campaign's batch supervisor (mlmpc_core.supervision, which decides) to the
+graph: it records only messages that are signed by the campaign and fit the run in
+progress (mlmpc_core.sequence), counts the rest, and carries out the supervisor's actions.
+At start-up it rebuilds where the campaign stands from its run folder (recovery.py), so a
+replaced learner, or a resumed campaign, goes on after the last finished batch. A run cut
+short (the plant died) is set aside as an incomplete attempt and the batch runs again.
+An MPC that (re)starts asks it for the model of the batch in progress (/learner/get_model).
 
 With `supervise: false` it is a passive learner (for a replay of recorded logs): it opens
 a batch's log when the first message of that batch arrives, and at the batch's END
@@ -20,22 +25,31 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rclpy.clock import Clock, ClockType
+from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from mlmpc_core.campaign import CampaignRecorder, batch_data
+from mlmpc_core.campaign import CampaignRecorder
 from mlmpc_core.config import n_samples
 from mlmpc_core.controllers import make_learner
+from mlmpc_core.plants import io_sizes
+from mlmpc_core.sequence import Drops, MeasurementSequence, ProposalSet, merge_counts
+from mlmpc_core.summary import control_stats
+from mlmpc_core.supervision import BatchSupervisor, Phase, Timeouts
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement, ModelUpdate
-from mlmpc_interfaces.srv import GetStatus, StartBatch, UpdateModel
-from mlmpc_learner.batch_log import BatchLogWriter, read_batch_log
+from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
+from mlmpc_learner.bag import BatchLogError, BatchLogWriter, read_batch_log
 from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_log, \
     write_estimates
+from mlmpc_learner.recovery import attempt_log_path, attempts_recorded, batch_log_path, \
+    recover
+from mlmpc_learner.warm_start import batch1_candidate
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import model_to_msg, stamp_ns
-from mlmpc_ros.params import declare, declare_config, enforce
+from mlmpc_ros import diagnostics
+from mlmpc_ros.params import declare, declare_auth, declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 # topic -> (message class, ROS type name, QoS): everything the graph says during a batch
@@ -45,29 +59,40 @@ RECORDED = {
     names.BATCH_EVENT: (BatchEvent, 'mlmpc_interfaces/msg/BatchEvent', qos.EVENT),
     names.MODEL: (ModelUpdate, 'mlmpc_interfaces/msg/ModelUpdate', qos.EVENT),
     names.LEARNER_EVENT: (BatchEvent, 'mlmpc_interfaces/msg/BatchEvent', qos.EVENT),
+    names.MPC_EVENT: (BatchEvent, 'mlmpc_interfaces/msg/BatchEvent', qos.EVENT),
+    names.SUPERVISOR_EVENT: (BatchEvent, 'mlmpc_interfaces/msg/BatchEvent', qos.EVENT),
     names.CLOCK: (ClockMsg, 'rosgraph_msgs/msg/Clock', qos.CLOCK_PUB),
+    diagnostics.TOPIC: (DiagnosticArray, diagnostics.TYPE_NAME, diagnostics.QOS),  # unsigned
 }
-
-
-def batch_log_path(out_dir: Path, batch: int) -> Path:
-    return Path(out_dir) / f'batch_{batch:03d}.mcap'
+TIMEOUT_PARAMS = {  # parameter -> (Timeouts field, description)
+    'service_timeout_s': ('graph_s', 'wall seconds to wait for the plant and MPC services'),
+    'call_timeout_s': ('call_s', 'a service call without an answer is sent again after this'),
+    'plant_wait_s': ('plant_wait_s', 'how long a start or model push that a node defers '
+                     '(starting up, batch still running) is retried'),
+    'sample_timeout_s': ('sample_s', 'no sample for this long in a running batch: the '
+                         'attempt is aborted and the batch runs again'),
+    'end_timeout_s': ('end_s', "wall seconds to wait for the plant's END after the last sample"),
+    'report_timeout_s': ('report_s', "wall seconds to wait for the MPC's report after END"),
+}
 
 
 class LearnerNode(Node):
     def __init__(self):
         super().__init__('learner')
         self.cfg = declare_config(self)
+        self.auth = declare_auth(self)
         declare(self, 'out_dir', '', 'campaign output folder: batch_NNN.mcap, summary.json, '
                 'trajectories/', read_only=True)
-        declare(self, 'end_timeout_s', 10.0,
-                "wall seconds to wait for a batch's last messages after its END")
-        declare(self, 'service_timeout_s', 30.0,
-                'wall seconds to wait for the plant and MPC services')
+        defaults = Timeouts()
+        for name, (field, description) in TIMEOUT_PARAMS.items():
+            declare(self, name, float(getattr(defaults, field)), description)
+        declare(self, 'max_attempts', defaults.max_attempts,
+                'runs of one batch before the campaign gives up')
         declare(self, 'supervise', True, 'true: run the campaign (push models, start batches); '
                 'false: passive, record and re-estimate what the graph (a replay) says',
                 read_only=True)
-        checks = {'end_timeout_s': (lambda v: v > 0, 'must be > 0'),
-                  'service_timeout_s': (lambda v: v > 0, 'must be > 0')}
+        checks = {name: (lambda v: v > 0, 'must be > 0') for name in TIMEOUT_PARAMS}
+        checks['max_attempts'] = (lambda v: v >= 1, 'must be >= 1')
         enforce(self, checks)
         out = self.get_parameter('out_dir').value
         self.supervise = self.get_parameter('supervise').value
@@ -81,17 +106,58 @@ class LearnerNode(Node):
         self.method = self.cfg['learner']['method']
         self.B = int(self.cfg['batches'])
         self.K = n_samples(self.cfg)
+        ny, nu = io_sizes(self.cfg)
+        self.u_init = float(self.cfg['mpc']['u_init'])
         self.estimator = make_learner(self.cfg)
-        self.recorder = CampaignRecorder(self.cfg, self.out_dir)
-        self.model = self.estimator.initial_model()
-        self.ran_on = self.model  # passive: the model the last batch ran on
-        self.batch = 0
         self.writer: BatchLogWriter | None = None
+        self.drops = Drops()
+        self.failures: list[dict] = []
+        self.faults: list[dict] = []  # of the batch in progress
+        self.report: dict = {}
+        self.last_stamp = None  # sim time of the run's last sample
+        self.batch = 0
         self.counts = {'measurements': 0, 'inputs': 0}
         self.end_seen_at = None
-        self.state = 'waiting-for-graph' if self.supervise else 'passive'
-        self.failures: list[dict] = []
-        self.started_at = time.monotonic()
+
+        initial = self.estimator.initial_model()
+        if self.supervise:
+            try:
+                standing = recover(self.out_dir, self.cfg)
+            except (BatchLogError, ValueError, OSError) as exc:
+                raise SystemExit(f'learner: cannot pick the campaign up from {self.out_dir}: '
+                                 f'{exc}') from exc
+            for note in standing.notes:
+                self.get_logger().warn(note)
+            self.recorder = CampaignRecorder(self.cfg, self.out_dir, standing.entries)
+            self.ran_on = standing.ran_on  # the model the last finished batch ran on
+            self.kept_reason = ''
+            if standing.last_data is None:  # batch 1: cold, or learner.warm_start's source
+                model, u_prev, self.recorder.warm_start = batch1_candidate(self.cfg, initial)
+                self.candidate = (model, u_prev)
+            else:
+                self.candidate = self._estimate(standing.last_data, standing.ran_on)
+            self.run_model = self.candidate  # what the MPC has for the run in progress
+            self.fresh_start = standing.next_batch == 1 and standing.next_attempt == 1
+            self.faults = self._aborted_attempts(standing.next_batch)
+            t = Timeouts(**{field: float(self.get_parameter(name).value)
+                            for name, (field, _) in TIMEOUT_PARAMS.items()},
+                         max_attempts=int(self.get_parameter('max_attempts').value))
+            self.sup = BatchSupervisor(self.B, self.K, t, standing.next_batch,
+                                       standing.next_attempt, time.monotonic())
+            self.batch = standing.next_batch
+            summary = self.out_dir / 'summary.json'
+            self.recorded_at = summary.stat().st_mtime if summary.is_file() else 0.0
+            self.restarts_seen: set = set()
+            if standing.next_batch > 1 or standing.next_attempt > 1:
+                self.get_logger().info(f'picked up the campaign at batch {standing.next_batch} '
+                                       f'attempt {standing.next_attempt}')
+        else:
+            self.recorder = CampaignRecorder(self.cfg, self.out_dir)
+            self.model = initial
+            self.ran_on = initial  # passive: the model the last batch ran on
+            self.state = 'passive'
+        self.measurements = MeasurementSequence(self.K, ny, strict=True)
+        self.proposals = ProposalSet(self.K, nu)
 
         self.pub_model = self.create_publisher(ModelUpdate, names.MODEL, qos.EVENT)
         self.pub_event = self.create_publisher(BatchEvent, names.LEARNER_EVENT, qos.EVENT)
@@ -100,9 +166,20 @@ class LearnerNode(Node):
         self.start_client = self.create_client(StartBatch, names.START_BATCH)
         self.update_client = self.create_client(UpdateModel, names.UPDATE_MODEL)
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
+        if self.supervise:
+            self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
+        self.diagnostics = diagnostics.DiagnosticsPublisher(self, 'learner', lambda: {
+            'phase': self.sup.phase.value if self.supervise else self.state,
+            'batch': self.batch, 'log': str(self.writer.tmp_path) if self.writer else '',
+            'log_bytes': diagnostics.file_bytes(self.writer.tmp_path if self.writer else ''),
+            'last_estimate_batch': (self.candidate[0] if self.supervise else self.model).batch,
+            'model_update': f'kept: {getattr(self, "kept_reason", "")}'
+            if getattr(self, 'kept_reason', '') else 'accepted',
+            'failures': len(self.failures), 'dropped': self.drops.total()})
         # Wall (steady) clock: on sim time a ROS-clock timer would never fire before the
-        # plant publishes /clock, and the plant only starts when this timer asks it to.
-        self.timer = self.create_timer(0.01, self.on_tick,
+        # plant publishes /clock, and the plant only starts when this learner asks it to.
+        # The timer only looks at timeouts; everything else happens as messages arrive.
+        self.timer = self.create_timer(0.1, self.on_tick,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> {self.out_dir}'
                                + ('' if self.supervise else ' (passive: records and '
@@ -118,66 +195,105 @@ class LearnerNode(Node):
             header = getattr(msg, 'header', None)
             pub_ns = stamp_ns(header.stamp) if header is not None else log_ns
             if not self.supervise:
-                if getattr(header, 'frame_id', '') == PASSIVE_FRAME:
-                    return  # its own re-estimate or event: output, not what was replayed
-                batch = getattr(msg, 'batch', None)
-                if batch is not None and int(batch) > self.batch:
-                    self._passive_open(int(batch))
-            if self.writer is None:
-                return  # between campaigns: nothing belongs to a batch
-            self.writer.write(topic, raw, log_ns, pub_ns)
-            if topic == names.MEASUREMENT and msg.batch == self.batch:
-                self.counts['measurements'] += 1
-            elif topic == names.CONTROL_INPUT and msg.batch == self.batch:
-                self.counts['inputs'] += 1
-            elif topic == names.BATCH_EVENT and msg.batch == self.batch \
-                    and msg.event == BatchEvent.END:
-                self.end_seen_at = time.monotonic()
+                self._passive_record(topic, msg, raw, log_ns, pub_ns)
+                return
+            if topic not in (names.CLOCK, diagnostics.TOPIC):
+                reason = self.auth.rejection(msg)
+                if reason:
+                    self.drops.add(topic, reason)
+                    return
+                if not self._fits(topic, msg):
+                    return
+            if self.writer is not None:
+                self.writer.write(topic, raw, log_ns, pub_ns)
+            self._heard(topic, msg)
         return record
 
-    def _open_log(self, batch: int) -> None:
-        self.writer = BatchLogWriter(batch_log_path(self.out_dir, batch), batch=batch)
+    def _recording(self) -> bool:
+        return self.writer is not None and self.sup.phase in (Phase.STARTING, Phase.RUNNING)
+
+    def _fits(self, topic: str, msg) -> bool:
+        """Sequence checks of what the supervisor counts; a misfit is dropped and counted."""
+        run = self.sup.run
+        if topic in (names.MEASUREMENT, names.CONTROL_INPUT) and not self._recording():
+            # signed samples of a run this learner does not record (one a learner before
+            # it started, or the end of one it aborted): the campaign's own, not strays
+            return False
+        if topic == names.MEASUREMENT:
+            reason = self.measurements.rejection(msg.batch, msg.attempt, msg.sample, len(msg.y))
+        elif topic == names.CONTROL_INPUT:
+            reason = self.proposals.rejection(msg.batch, msg.attempt, msg.sample, len(msg.u))
+        elif topic in (names.BATCH_EVENT, names.MPC_EVENT):
+            # signed events of other runs are history (transient local), not strays
+            return (msg.batch, msg.attempt) == run and self._recording()
+        elif topic == names.SUPERVISOR_EVENT:
+            return self._new_restart(msg)
+        else:
+            return True
+        if reason:
+            self.drops.add(topic, reason)
+            return False
+        return True
+
+    def _heard(self, topic: str, msg) -> None:
+        now = time.monotonic()
+        if topic == names.MEASUREMENT:
+            self.measurements.accept(msg.sample)
+            if msg.sample == self.K:
+                self.last_stamp = stamp_ns(msg.header.stamp)
+            self._do(self.sup.measurement(msg.sample, msg.input_status ==
+                                          Measurement.INPUT_FRESH, now))
+        elif topic == names.CLOCK:
+            if stamp_ns(msg.clock) == self.last_stamp:
+                self._do(self.sup.clock_of_last_sample(now))
+        elif topic == names.CONTROL_INPUT:
+            self.proposals.accept(msg.sample)
+            self._do(self.sup.proposal(msg.sample, now))
+        elif topic == names.BATCH_EVENT and msg.event == BatchEvent.END:
+            self._do(self.sup.end(now))
+        elif topic == names.MPC_EVENT and msg.event == BatchEvent.REPORT:
+            self.report = json.loads(msg.detail_json or '{}')
+            self._do(self.sup.report(now))
+        elif topic == names.SUPERVISOR_EVENT and msg.event == BatchEvent.NODE_RESTARTED:
+            detail = json.loads(msg.detail_json or '{}')
+            self.faults.append({'kind': 'node_restart', **detail})
+            if detail.get('node') == 'plant':  # the run died with the plant
+                self._do(self.sup.abort_now('the plant was replaced', now))
+
+    def _new_restart(self, msg) -> bool:
+        """A restart the record does not hold yet: later than the last finished batch
+        (older ones are in its entry already), and heard once."""
+        detail = json.loads(msg.detail_json or '{}')
+        key = (detail.get('node'), detail.get('pid_new'))
+        if key in self.restarts_seen or detail.get('restarted_at_wall', 0) < self.recorded_at:
+            return False
+        self.restarts_seen.add(key)
+        return True
+
+    def _open_log(self, run) -> None:
+        """The log of `run`: batch_NNN.mcap once finished (.tmp while it is written)."""
+        if self.writer is not None and self.writer.batch == run[0] and \
+                getattr(self, 'writer_run', None) == run:
+            return
+        self.writer = BatchLogWriter(batch_log_path(self.out_dir, run[0]), batch=run[0],
+                                     custom_data={'attempt': run[1]})
+        self.writer_run = run
         for topic, (_, type_name, profile) in RECORDED.items():
             self.writer.add_topic(topic, type_name, qos.describe(profile))
-        self.counts = {'measurements': 0, 'inputs': 0}
-        self.end_seen_at = None
 
-    def _passive_open(self, batch: int) -> None:
-        """A message of a later batch: that batch's log starts here (the live learner's
-        batch b file begins with its /learner/model for b)."""
-        if self.writer is not None:
-            self.get_logger().error(f'batch {self.batch}: batch {batch} began before its END '
-                                    f'({self.counts}); learning from what was recorded')
-            self._finish_batch()
-        self._open_log(batch)
-        self.batch = batch
-        self.state = 'recording'
-
-    def _batch_complete(self) -> bool:
-        return (self.end_seen_at is not None and self.counts['measurements'] >= self.K + 1
-                and self.counts['inputs'] >= self.K)
-
-    # --- campaign supervision ----------------------------------------------------------
+    # --- what the supervisor decided ---------------------------------------------------
     def on_tick(self) -> None:
         if not self.supervise:
-            if self.writer is not None and self.end_seen_at is not None and (
-                    self._batch_complete() or time.monotonic() - self.end_seen_at
-                    > self.get_parameter('end_timeout_s').value):
-                self._finish_batch()
+            self._passive_tick()
             return
-        if self.state == 'waiting-for-graph':
-            if self._graph_ready():
-                self.state = 'pushing'
-                self._push_model(self.model)
-            elif time.monotonic() - self.started_at > self.get_parameter('service_timeout_s').value:
-                self._fail('plant or MPC services did not appear')
-        elif self.state == 'running' and self.end_seen_at is not None:
-            if self._batch_complete():
-                self._finish_batch()
-            elif time.monotonic() - self.end_seen_at > self.get_parameter('end_timeout_s').value:
-                self.get_logger().error(f'batch {self.batch}: messages missing after END '
-                                        f'({self.counts}); learning from what was recorded')
-                self._finish_batch()
+        now = time.monotonic()
+        if self.sup.phase == Phase.WAITING_FOR_GRAPH and self._graph_ready():
+            self._do(self.sup.graph_ready(now))
+        self._do(self.sup.tick(now))
+
+    def _do(self, actions) -> None:
+        for a in actions:
+            getattr(self, f'_act_{a.kind}')(a)
 
     def _graph_ready(self) -> bool:
         """Services up and the sample topics wired: plant -> (MPC, learner) and
@@ -189,107 +305,271 @@ class LearnerNode(Node):
                 and self.count_publishers(names.CONTROL_INPUT) >= 1
                 and self.count_subscribers(names.CONTROL_INPUT) >= 2)
 
-    def _push_model(self, model) -> None:
-        """Open the log of model.batch, publish the model (it is recorded there), send it."""
-        self._open_log(model.batch)
-        msg = model_to_msg(model, self.method)
+    def _signed_model(self, run, model, u_prev) -> ModelUpdate:
+        msg = model_to_msg(model.copy(batch=run[0]), self.method, run[1], u_prev)
         msg.header.stamp = self.get_clock().now().to_msg()
+        return self.auth.sign(msg)
+
+    def _act_push(self, a) -> None:
+        """Open the run's log, publish the model (it is recorded there), send it."""
+        run = (a.batch, a.attempt)
+        self.batch = a.batch
+        self._open_log(run)
+        msg = self._signed_model(run, *self.candidate)
         self.pub_model.publish(msg)
+        if not self.update_client.service_is_ready():
+            self._do(self.sup.model_answer(False, 'no answer: the MPC service is not up',
+                                           time.monotonic()))
+            return
         future = self.update_client.call_async(UpdateModel.Request(model=msg))
-        future.add_done_callback(lambda f: self._on_model_answer(model, f))
+        future.add_done_callback(lambda f: self._on_model_answer(run, f))
 
-    def _on_model_answer(self, model, future) -> None:
+    def _on_model_answer(self, run, future) -> None:
+        if self.sup.run != run or self.sup.phase != Phase.PUSHING:
+            return  # an answer to a push sent again since
         res = future.result()
-        if res is not None and res.accepted:
-            self.model = model
-            self._event(BatchEvent.MODEL_ACCEPTED, model.batch, {'method': self.method})
+        now = time.monotonic()
+        accepted = res is not None and res.accepted
+        reason = '' if res is None else res.reason
+        actions = self.sup.model_answer(accepted, reason, now)
+        if self.sup.phase != Phase.STARTING:
+            self._do(actions)  # deferred or failed
+            return
+        if accepted:
+            self.run_model = self.candidate
+            detail = {'method': self.method}
+            if self.kept_reason:
+                detail['kept'] = self.kept_reason
+            self._event(BatchEvent.MODEL_ACCEPTED, run, detail)
         else:
-            reason = res.reason if res is not None else 'no answer from the MPC'
-            self.get_logger().error(f'model for batch {model.batch} rejected: {reason}; '
+            self.get_logger().error(f'model for batch {run[0]} rejected: {reason}; '
                                     'the MPC keeps the old model')
-            self.failures.append({'batch': model.batch, 'stage': 'update', 'reason': reason})
-            self.model = self.model.copy(batch=model.batch)
-            self._event(BatchEvent.MODEL_KEPT, model.batch, {'reason': reason})
-        self._start_batch(model.batch)
+            self.failures.append({'batch': run[0], 'stage': 'update', 'reason': reason})
+            self.kept_reason = reason
+            kept = self.ran_on.copy(batch=run[0]) if self.ran_on is not None \
+                else self.estimator.initial_model()
+            self.run_model = (kept, self.candidate[1])
+            self._event(BatchEvent.MODEL_KEPT, run, {'reason': reason})
+        self._do(actions)
 
-    def _start_batch(self, batch: int) -> None:
-        self.batch = batch
-        self.state = 'starting'
-        future = self.start_client.call_async(StartBatch.Request(batch=batch, scenario_json=''))
-        future.add_done_callback(self._on_started)
+    def _act_start(self, a) -> None:
+        run = (a.batch, a.attempt)
+        self.measurements.follow(run)
+        self.proposals.follow(run)
+        self.report = {}
+        self.last_stamp = None
+        if not self.start_client.service_is_ready():
+            self._do(self.sup.start_answer(False, 'no answer: the plant service is not up',
+                                           time.monotonic()))
+            return
+        req = self.auth.sign(StartBatch.Request(batch=a.batch, attempt=a.attempt,
+                                                scenario_json=''))
+        future = self.start_client.call_async(req)
+        future.add_done_callback(lambda f: self._on_started(run, f))
 
-    def _on_started(self, future) -> None:
+    def _on_started(self, run, future) -> None:
+        if self.sup.run != run or self.sup.phase != Phase.STARTING:
+            return
         res = future.result()
-        if res is not None and not res.accepted and res.reason.startswith('waiting'):
-            if time.monotonic() - self.started_at < self.get_parameter('service_timeout_s').value:
-                self.retry_timer = self.create_timer(
-                    0.05, self._retry_start, clock=Clock(clock_type=ClockType.STEADY_TIME))
-                return
-        if res is None or not res.accepted:
-            self._fail(f'plant refused batch {self.batch}: '
-                       f'{res.reason if res is not None else "no answer"}')
+        if res is not None and res.accepted and res.n_samples != self.K:
+            self._do(self.sup.fail(f'plant runs {res.n_samples} samples per batch, config '
+                                   f'says {self.K}', time.monotonic()))
             return
-        if res.n_samples != self.K:
-            self._fail(f'plant runs {res.n_samples} samples per batch, config says {self.K}')
-            return
-        self.state = 'running'
+        self._do(self.sup.start_answer(res is not None and res.accepted,
+                                       '' if res is None else res.reason, time.monotonic()))
 
-    def _retry_start(self) -> None:
-        self.destroy_timer(self.retry_timer)
-        self._start_batch(self.batch)
+    def _act_abort(self, a) -> None:
+        """Set the cut run's log aside as an incomplete attempt; the batch runs again."""
+        self.get_logger().error(f'batch {a.batch} attempt {a.attempt} aborted: {a.reason}')
+        tmp = self.writer.close_incomplete(a.reason)
+        self.writer = None
+        dest = attempt_log_path(self.out_dir, a.batch,
+                                len(attempts_recorded(self.out_dir, a.batch)) + 1)
+        tmp.replace(dest)
+        self.faults.append({'kind': 'aborted_attempt', 'attempt': a.attempt,
+                            'reason': a.reason, 'log': dest.name,
+                            'dropped': self.drops.take()})
+        self.measurements.follow((0, 0))
+        self.proposals.follow((0, 0))
+        self._event(BatchEvent.ABORTED, (a.batch, a.attempt), {'reason': a.reason,
+                                                                'log': dest.name})
+        self._do(self.sup.aborted(time.monotonic()))
 
-    def _finish_batch(self) -> None:
-        batch = self.batch
-        self.state = 'learning'
+    def _act_finish(self, a) -> None:
+        run = (a.batch, a.attempt)
         path = self.writer.close()
         self.writer = None
         try:
             log = read_batch_log(path)
-            data, results, end = batch_from_log(log, self.cfg, batch)
+            data, results, end = batch_from_log(log, self.cfg, a.batch)
         except Exception as exc:  # a broken log must not end the campaign silently
-            if not self.supervise:  # a replay may be partial: report it, listen on
-                self.get_logger().error(f'batch {batch}: cannot learn from {path}: {exc}')
-                self.failures.append({'batch': batch, 'stage': 'read', 'reason': str(exc)})
-                self.state = 'passive'
-                return
-            self._fail(f'batch {batch}: cannot read back {path}: {exc}')
+            self._do(self.sup.fail(f'batch {a.batch}: cannot read back {path}: {exc}',
+                                   time.monotonic()))
             return
-        if not self.supervise:
-            self._passive_learn(batch, path, log, data, results, end)
+        if a.reason:
+            self.faults.append({'kind': 'missing_end', 'reason': a.reason})
+        entry = self._record(run, data, results, end, path)
+        self.get_logger().info(f'batch {a.batch}/{self.B}: error_norm {entry["error_norm"]:.6g}')
+        self.ran_on = self.run_model[0]
+        self.candidate = self._estimate(data, self.ran_on, a.batch)
+        actions = self.sup.learned(time.monotonic())
+        if self.sup.phase == Phase.DONE:
+            self._do(actions)
             return
+        self._event(BatchEvent.END, run, {'entry': entry})
+        self._do(actions)
+
+    def _estimate(self, data, ran_on, batch: int | None = None):
+        """(model, memory) for the batch after `data`; the old model if the estimator fails."""
+        self.kept_reason = ''
+        try:
+            model = self.estimator.update(data, ran_on)
+        except Exception as exc:  # the estimator failed: keep the model, go on
+            self.kept_reason = f'{type(exc).__name__}: {exc}'
+            self.get_logger().error(f'estimator failed after batch {data.batch}: '
+                                    f'{self.kept_reason}')
+            self.failures.append({'batch': data.batch + 1, 'stage': 'estimate',
+                                  'reason': self.kept_reason})
+            model = ran_on.copy(batch=data.batch + 1)
+        return model, np.asarray(data.u, float)[:, 0].copy()
+
+    def _record(self, run, data, results, end, path) -> dict:
+        """The summary entry of the run: the batch as the plant ran it, and every fault."""
         truth = end.pop('truth', None)
-        kept = [f['reason'] for f in self.failures
-                if f['batch'] == batch and f['stage'] in ('update', 'estimate')]
+        applied = [r for r in results if r.status not in ('held', 'rejected')]
+        held, late = end.get('held_samples', []), end.get('late_inputs', [])
+        faults = list(self.faults)
+        if held:
+            faults.append({'kind': 'held_samples', 'count': len(held), 'samples': held})
+        if late:
+            faults.append({'kind': 'late_inputs', 'count': len(late), 'samples': late})
+        if self.report.get('joined_at') is not None:
+            faults.append({'kind': 'mpc_joined', 'sample': self.report['joined_at']})
+        dropped = {node: counts for node, counts in (
+            ('plant', end.get('dropped')), ('mpc', self.report.get('dropped')),
+            ('learner', self.drops.take())) if counts}
+        if dropped:
+            faults.append({'kind': 'dropped_messages', 'total': sum(
+                sum(c.values()) for c in dropped.values()), 'by_node': dropped})
+        degraded = bool(held or late or self.report.get('joined_at') is not None
+                        or any(f['kind'] in ('node_restart', 'missing_end')
+                               for f in self.faults))
         extra = {'loop_latency_ms': end.get('loop_latency_ms'),
                  'missed_samples': end.get('missed_samples', 0),
                  'rejected_inputs': end.get('rejected_inputs', 0),
                  # the model this batch ran on: the new one, or the old one kept (and why)
-                 'model_update': f'kept: {kept[-1]}' if kept else 'accepted',
-                 'log': path.name}
-        entry = self.recorder.record(data, self.model, results, truth, extra=extra)
-        self.get_logger().info(f'batch {batch}/{self.B}: error_norm {entry["error_norm"]:.6g}')
-        if batch >= self.B:
-            self.state = 'done'
-            self._event(BatchEvent.CAMPAIGN_DONE, batch, {'entry': entry,
-                                                          'failures': self.failures})
-            return
-        self._event(BatchEvent.END, batch, {'entry': entry})
-        try:
-            model = self.estimator.update(data, self.model)
-        except Exception as exc:  # the estimator failed: keep the model, go on
-            reason = f'{type(exc).__name__}: {exc}'
-            self.get_logger().error(f'estimator failed after batch {batch}: {reason}')
-            self.failures.append({'batch': batch + 1, 'stage': 'estimate', 'reason': reason})
-            self._open_log(batch + 1)
-            self.model = self.model.copy(batch=batch + 1)
-            self._event(BatchEvent.MODEL_KEPT, batch + 1, {'reason': reason})
-            self._start_batch(batch + 1)
-            return
-        self.state = 'pushing'
-        self._push_model(model)
+                 'model_update': f'kept: {self.kept_reason}' if self.kept_reason else 'accepted',
+                 'log': path.name, 'attempt': run[1], 'faults': faults, 'degraded': degraded,
+                 'dropped': merge_counts(*dropped.values()),
+                 # over the inputs the plant applied (the QP's own solutions)
+                 **control_stats(applied),
+                 'fallback_count': sum(bool(r.fallback) for r in results)}
+        entry = self.recorder.record(data, self.run_model[0], results, truth, extra=extra)
+        self.faults = []
+        self.recorded_at = time.time()
+        return entry
 
-    def _passive_learn(self, batch, path, log, data, results, end) -> None:
+    def _aborted_attempts(self, batch: int) -> list[dict]:
+        """Faults of the attempts of `batch` that a learner before this one set aside."""
+        return [{'kind': 'aborted_attempt', 'attempt': i + 1, 'log': p.name,
+                 'reason': 'set aside when the campaign was picked up'}
+                for i, p in enumerate(attempts_recorded(self.out_dir, batch))]
+
+    def _act_fail(self, a) -> None:
+        self.get_logger().error(a.reason)
+        self.failures.append({'batch': a.batch, 'stage': 'campaign', 'reason': a.reason})
+        self._event(BatchEvent.CAMPAIGN_DONE, (a.batch, a.attempt),
+                    {'error': a.reason, 'failures': self.failures})
+        # a learner that gave up has nothing left to do: it ends (exit code 1) once the
+        # event had time to reach the launcher, also when no launcher is there to stop it
+        self.create_timer(2.0, self._exit_failed, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _exit_failed(self) -> None:
+        raise SystemExit(1)
+
+    def _act_done(self, a) -> None:
+        entry = self.recorder.entries[-1] if self.recorder.entries else None
+        self._event(BatchEvent.CAMPAIGN_DONE, (a.batch, a.attempt),
+                    {'entry': entry, 'failures': self.failures})
+
+    def _event(self, kind: int, run, detail: dict) -> None:
+        # out_dir names the campaign, so a launcher follows only its own learner
+        detail = {**detail, 'out_dir': str(self.out_dir)}
+        ev = BatchEvent(batch=run[0], attempt=run[1], event=kind, n_samples=self.K,
+                        detail_json=json.dumps(detail, default=float))
+        ev.header.stamp = self.get_clock().now().to_msg()
+        if not self.supervise:
+            ev.header.frame_id = PASSIVE_FRAME
+        self.pub_event.publish(self.auth.sign(ev))
+
+    # --- an MPC that (re)starts ----------------------------------------------------------
+    def on_get_model(self, request, response):
+        if self.sup.phase in (Phase.DONE, Phase.FAILED) or (
+                self.fresh_start and self.sup.phase == Phase.WAITING_FOR_GRAPH):
+            response.ok, response.reason = False, f'campaign {self.sup.phase.value}'
+            return response
+        model, u_prev = self.run_model if self.sup.phase in (
+            Phase.STARTING, Phase.RUNNING) else self.candidate
+        response.ok = True
+        response.running = self.sup.phase in (Phase.STARTING, Phase.RUNNING)
+        response.model = self._signed_model(self.sup.run, model, u_prev)
+        return response
+
+    # --- passive: a replay -------------------------------------------------------------
+    def _passive_record(self, topic, msg, raw, log_ns, pub_ns) -> None:
+        header = getattr(msg, 'header', None)
+        if getattr(header, 'frame_id', '') == PASSIVE_FRAME:
+            return  # its own re-estimate or event: output, not what was replayed
+        batch = getattr(msg, 'batch', None)
+        if batch is not None and int(batch) > self.batch:
+            self._passive_open(int(batch))
+        if self.writer is None:
+            return  # between campaigns: nothing belongs to a batch
+        self.writer.write(topic, raw, log_ns, pub_ns)
+        if topic == names.MEASUREMENT and msg.batch == self.batch:
+            self.counts['measurements'] += 1
+        elif topic == names.CONTROL_INPUT and msg.batch == self.batch:
+            self.counts['inputs'] += 1
+        elif topic == names.BATCH_EVENT and msg.batch == self.batch \
+                and msg.event == BatchEvent.END:
+            self.end_seen_at = time.monotonic()
+
+    def _passive_open(self, batch: int) -> None:
+        """A message of a later batch: that batch's log starts here (the live learner's
+        batch b file begins with its /learner/model for b)."""
+        if self.writer is not None:
+            self.get_logger().error(f'batch {self.batch}: batch {batch} began before its END '
+                                    f'({self.counts}); learning from what was recorded')
+            self._passive_finish()
+        self.writer = BatchLogWriter(batch_log_path(self.out_dir, batch), batch=batch)
+        for topic, (_, type_name, profile) in RECORDED.items():
+            self.writer.add_topic(topic, type_name, qos.describe(profile))
+        self.counts = {'measurements': 0, 'inputs': 0}
+        self.end_seen_at = None
+        self.batch = batch
+        self.state = 'recording'
+
+    def _passive_tick(self) -> None:
+        if self.writer is None or self.end_seen_at is None:
+            return
+        complete = self.counts['measurements'] >= self.K + 1
+        if complete or time.monotonic() - self.end_seen_at > \
+                self.get_parameter('end_timeout_s').value:
+            self._passive_finish()
+
+    def _passive_finish(self) -> None:
         """The live learner's step after a batch, without the plant or the MPC."""
+        batch = self.batch
+        path = self.writer.close()
+        self.writer = None
+        self.state = 'passive'
+        try:
+            log = read_batch_log(path)
+            data, results, end = batch_from_log(log, self.cfg, batch)
+        except Exception as exc:  # a replay may be partial: report it, listen on
+            self.get_logger().error(f'batch {batch}: cannot learn from {path}: {exc}')
+            self.failures.append({'batch': batch, 'stage': 'read', 'reason': str(exc)})
+            return
         # The model the batch ran on, as recorded (after a MODEL_KEPT: the one the batch
         # before ran on, as live); without one (the replay left /learner/model out) the
         # learner's own estimate for it.
@@ -304,7 +584,6 @@ class LearnerNode(Node):
             reason = f'{type(exc).__name__}: {exc}'
             self.get_logger().error(f'estimator failed after batch {batch}: {reason}')
             self.failures.append({'batch': batch + 1, 'stage': 'estimate', 'reason': reason})
-            self.state = 'passive'
             return
         self.model = model
         out = write_estimates(self.out_dir / f'model_batch_{model.batch:03d}.json',
@@ -315,41 +594,31 @@ class LearnerNode(Node):
         self.pub_model.publish(msg)
         self.get_logger().info(f'batch {batch}: error_norm {entry["error_norm"]:.6g}; '
                                f'model for batch {model.batch} -> {out.name}')
-        self._event(BatchEvent.END, batch, {'entry': entry, 'estimate': out.name})
-        self.state = 'passive'
+        self._event(BatchEvent.END, (batch, 1), {'entry': entry, 'estimate': out.name})
 
-    def _event(self, kind: int, batch: int, detail: dict) -> None:
-        # out_dir names the campaign, so a launcher follows only its own learner
-        detail = {**detail, 'out_dir': str(self.out_dir)}
-        ev = BatchEvent(batch=batch, event=kind, n_samples=self.K,
-                        detail_json=json.dumps(detail, default=float))
-        ev.header.stamp = self.get_clock().now().to_msg()
-        if not self.supervise:
-            ev.header.frame_id = PASSIVE_FRAME
-        self.pub_event.publish(ev)
-
-    def _fail(self, reason: str) -> None:
-        self.state = 'error'
-        self.get_logger().error(reason)
-        self.failures.append({'batch': self.batch, 'stage': 'campaign', 'reason': reason})
-        self._event(BatchEvent.CAMPAIGN_DONE, self.batch,
-                    {'error': reason, 'failures': self.failures})
-
+    # --- status, shutdown ----------------------------------------------------------------
     def on_status(self, request, response):
         response.node = self.get_fully_qualified_name()
-        response.state = self.state
+        if self.supervise:
+            response.state = self.sup.phase.value
+            model = self.run_model[0]
+        else:
+            response.state, model = self.state, self.model
         response.batch = self.batch
-        response.sample = self.counts['measurements']
+        response.sample = max(self.measurements.last + 1, 0)
         response.detail_json = json.dumps({'failures': self.failures,
-                                           'model_batch': self.model.batch,
-                                           'theta_hat_mean': float(np.mean(self.model.theta_hat))})
+                                           'attempt': self.sup.attempt if self.supervise else 1,
+                                           'dropped': self.drops.total(),
+                                           'model_batch': model.batch,
+                                           'theta_hat_mean': float(np.mean(model.theta_hat))})
         return response
 
     def close(self) -> None:
-        """On shutdown: an unfinished batch's log is closed under its .tmp name (marked
-        incomplete), so every finished batch_NNN.mcap stays complete and readable."""
+        """On shutdown: an unfinished batch's log is finished under its .tmp name, marked
+        incomplete, so nothing recorded is lost and every batch_NNN.mcap stays a whole
+        batch; the next learner on this folder sets it aside as an aborted attempt."""
         if self.writer is not None:
-            self.writer.abort()
+            self.writer.close_incomplete('the learner was stopped mid-batch')
             self.writer = None
 
 

@@ -1,13 +1,8 @@
 """Batch logs after the fact: inspection, salvage of damaged files, offline re-estimation.
 
-No rclpy (like batch_log): the scripts and tests use it without a ROS context.
+No rclpy (like mlmpc_learner.bag): the scripts and tests use it without a ROS context.
 
-* :func:`scan_mcap` walks an MCAP file record by record (magic, header, then opcode +
-  length records) and keeps what is intact up to the first cut or corrupt record:
-  schemas, channels and the messages of every complete chunk whose CRC matches.
-* :func:`salvage_log` writes those messages to ``<name>.salvaged.mcap`` with
-  :class:`BatchLogWriter`, so the result is a normal finished batch log whose rosbag2
-  metadata ``custom_data`` says ``incomplete: 'true'``.
+* Damaged logs are scanned and salvaged by :mod:`mlmpc_learner.bag.salvage`.
 * :func:`inspect_log` reports topics, types, counts, duration, error_norm, completeness.
 * :func:`estimate_from_log` runs an estimator on a finished log, with the model the batch
   ran on as recorded in it (the /learner/model message of that batch).
@@ -16,26 +11,21 @@ from __future__ import annotations
 
 import json
 import re
-import struct
-import zlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from mlmpc_core.campaign import batch_data
 from mlmpc_core.config import n_samples
-from mlmpc_core.data import LpvModel
+from mlmpc_core.data import ControlResult, LpvModel
 from mlmpc_core.reference import reference_trajectory
 from mlmpc_core.summary import batch_entry, control_stats
-from mlmpc_interfaces.msg import BatchEvent
-from mlmpc_learner.batch_log import BatchLogError, BatchLogWriter, parse_qos_metadata, \
-    read_batch_log
+from mlmpc_interfaces.msg import BatchEvent, Measurement as MeasurementMsg
+from mlmpc_learner.bag import BatchLogError, batch_of, read_batch_log, scan_mcap
 from mlmpc_ros import names
 from mlmpc_ros.convert import control_from_msg, measurement_from_msg, model_from_msg
 
-__all__ = ['PASSIVE_FRAME', 'ScanResult', 'scan_mcap', 'salvage_log', 'salvaged_path',
-           'inspect_log', 'batch_from_log', 'model_from_log', 'log_batch',
+__all__ = ['PASSIVE_FRAME', 'inspect_log', 'batch_from_log', 'model_from_log', 'log_batch',
            'estimate_from_log', 'write_estimates', 'read_estimates', 'find_config',
            'log_paths', 'figures_from_logs']
 
@@ -43,279 +33,12 @@ __all__ = ['PASSIVE_FRAME', 'ScanResult', 'scan_mcap', 'salvage_log', 'salvaged_
 # that it, and anyone reading a log, can tell them from the live learner's messages.
 PASSIVE_FRAME = 'learner/passive'
 
-_MAGIC = b'\x89MCAP0\r\n'
-_OPNAMES = {0x01: 'Header', 0x02: 'Footer', 0x03: 'Schema', 0x04: 'Channel',
-            0x05: 'Message', 0x06: 'Chunk', 0x07: 'MessageIndex', 0x08: 'ChunkIndex',
-            0x09: 'Attachment', 0x0A: 'AttachmentIndex', 0x0B: 'Statistics',
-            0x0C: 'Metadata', 0x0D: 'MetadataIndex', 0x0E: 'SummaryOffset', 0x0F: 'DataEnd'}
-_BATCH_IN_NAME = re.compile(r'batch_(\d+)')
-
-
-# ------------------------------------------------------------------------------- scan
-
-class _Bad(Exception):
-    """A record that is cut short or does not parse; the message says which and where."""
-
-
-class _Buf:
-    """Little-endian MCAP primitives over one record's content, with bounds checks."""
-
-    def __init__(self, data: memoryview, what: str):
-        self.d, self.p, self.what = data, 0, what
-
-    def take(self, n: int) -> memoryview:
-        if n < 0 or self.p + n > len(self.d):
-            raise _Bad(f'{self.what}: field runs past the record end')
-        out = self.d[self.p:self.p + n]
-        self.p += n
-        return out
-
-    def u16(self):
-        return struct.unpack('<H', self.take(2))[0]
-
-    def u32(self):
-        return struct.unpack('<I', self.take(4))[0]
-
-    def u64(self):
-        return struct.unpack('<Q', self.take(8))[0]
-
-    def string(self) -> str:
-        try:
-            return bytes(self.take(self.u32())).decode('utf-8')
-        except UnicodeDecodeError:
-            raise _Bad(f'{self.what}: string is not UTF-8') from None
-
-    def str_map(self) -> dict:
-        sub = _Buf(self.take(self.u32()), self.what)
-        out = {}
-        while sub.p < len(sub.d):
-            key = sub.string()
-            out[key] = sub.string()
-        return out
-
-    def rest(self) -> bytes:
-        return bytes(self.take(len(self.d) - self.p))
-
-
-@dataclass
-class ScanResult:
-    path: Path
-    size: int
-    complete: bool = False          # the footer and closing magic were reached
-    stop_offset: int = 0            # first byte not accepted
-    reason: str = ''                # why the scan stopped early ('' if complete)
-    profile: str = ''
-    schemas: dict = field(default_factory=dict)    # id -> (name, encoding, text)
-    channels: dict = field(default_factory=dict)   # id -> (topic, schema_id, encoding, metadata)
-    messages: list = field(default_factory=list)   # (channel_id, log_time, publish_time, data)
-    chunks: int = 0                 # complete chunks whose messages were kept
-    metadata: dict = field(default_factory=dict)   # metadata record name -> dict
-
-    def counts(self) -> dict:
-        out = {ch[0]: 0 for ch in self.channels.values()}
-        for cid, *_ in self.messages:
-            out[self.channels[cid][0]] += 1
-        return out
-
-
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == '':
-        return data
-    if compression == 'zstd':
-        import zstandard
-        return zstandard.ZstdDecompressor().decompress(data, max_output_size=size)
-    if compression == 'lz4':
-        import lz4.frame
-        return lz4.frame.decompress(data)
-    raise _Bad(f'unknown chunk compression {compression!r}')
-
-
-def _record(res: ScanResult, op: int, body: memoryview, where: str, sink: list) -> None:
-    """Apply one Schema / Channel / Message record; other kinds are only checked by framing."""
-    b = _Buf(body, where)
-    if op == 0x03:
-        sid, name, enc = b.u16(), b.string(), b.string()
-        data = bytes(b.take(b.u32()))
-        res.schemas[sid] = (name, enc, data.decode('utf-8', errors='replace'))
-    elif op == 0x04:
-        cid, sid, topic, enc = b.u16(), b.u16(), b.string(), b.string()
-        res.channels[cid] = (topic, sid, enc, b.str_map())
-    elif op == 0x05:
-        cid, _seq, log_time, pub_time = b.u16(), b.u32(), b.u64(), b.u64()
-        if cid not in res.channels:
-            raise _Bad(f'{where}: message on unknown channel {cid}')
-        sink.append((cid, log_time, pub_time, b.rest()))
-
-
-def _chunk(res: ScanResult, body: memoryview, where: str) -> list:
-    b = _Buf(body, where)
-    b.u64(), b.u64()                      # message start / end time
-    size, crc, compression = b.u64(), b.u32(), b.string()
-    payload = bytes(b.take(b.u64()))
-    try:
-        records = _decompress(compression, payload, size)
-    except _Bad:
-        raise
-    except Exception as exc:              # zstd/lz4 errors on damaged bytes
-        raise _Bad(f'{where}: cannot decompress ({exc})') from None
-    if len(records) != size:
-        raise _Bad(f'{where}: {len(records)} bytes after decompression, header says {size}')
-    if crc and zlib.crc32(records) != crc:
-        raise _Bad(f'{where}: CRC mismatch')
-    inner, pos, msgs = memoryview(records), 0, []
-    while pos < len(inner):
-        if len(inner) - pos < 9:
-            raise _Bad(f'{where}: record header cut inside the chunk')
-        op = inner[pos]
-        length = struct.unpack_from('<Q', inner, pos + 1)[0]
-        if pos + 9 + length > len(inner):
-            raise _Bad(f'{where}: inner record runs past the chunk')
-        _record(res, op, inner[pos + 9:pos + 9 + length], where, msgs)
-        pos += 9 + length
-    return msgs
-
-
-def scan_mcap(path) -> ScanResult:
-    """Read ``path`` record by record and keep everything intact before the first damage.
-
-    Never raises on damaged content: ``complete`` / ``reason`` / ``stop_offset`` say
-    what was found. (OSError on an unreadable path is the caller's.)
-    """
-    path = Path(path)
-    data = path.read_bytes()
-    res = ScanResult(path=path, size=len(data))
-    view = memoryview(data)
-    if len(data) < len(_MAGIC) or data[:len(_MAGIC)] != _MAGIC:
-        res.reason = ('empty file' if not data else
-                      'cut inside the MCAP magic' if _MAGIC.startswith(data) else
-                      'not an MCAP file (bad magic bytes)')
-        return res
-    pos = len(_MAGIC)
-    first = True
-    while True:
-        res.stop_offset = pos
-        if pos >= len(data):
-            res.reason = f'file ends at byte {pos} without the MCAP footer (writer killed or file cut)'
-            return res
-        if len(data) - pos < 9:
-            res.reason = f'cut inside a record header at byte {pos}'
-            return res
-        op = data[pos]
-        length = struct.unpack_from('<Q', data, pos + 1)[0]
-        name = _OPNAMES.get(op)
-        if name is None:
-            res.reason = f'corrupt: unknown record opcode 0x{op:02x} at byte {pos}'
-            return res
-        if first and op != 0x01:
-            res.reason = f'corrupt: first record is {name}, not Header'
-            return res
-        end = pos + 9 + length
-        if end > len(data):
-            res.reason = (f'cut inside the {name} record at byte {pos} (needs {length} bytes, '
-                          f'{len(data) - pos - 9} left)')
-            return res
-        where = f'{name} record at byte {pos}'
-        body = view[pos + 9:end]
-        try:
-            if op == 0x01:
-                b = _Buf(body, where)
-                res.profile = b.string()
-                b.string()
-            elif op == 0x06:
-                msgs = _chunk(res, body, where)
-                res.messages.extend(msgs)
-                res.chunks += 1
-            elif op == 0x0C:
-                b = _Buf(body, where)
-                rec_name = b.string()
-                res.metadata[rec_name] = b.str_map()
-            elif op == 0x02:
-                if data[end:] != _MAGIC:
-                    res.reason = f'corrupt: footer at byte {pos} is not followed by the closing magic'
-                    return res
-                res.complete, res.stop_offset = True, len(data)
-                return res
-            else:
-                _record(res, op, body, where, res.messages)
-        except (_Bad, struct.error) as exc:
-            res.reason = f'corrupt: {exc}'
-            return res
-        first = False
-        pos = end
-
-
-# ---------------------------------------------------------------------------- salvage
-
-def salvaged_path(path) -> Path:
-    """batch_003.mcap(.tmp) -> batch_003.salvaged.mcap (never the final name: a folder of
-    logs must not look complete because of a salvage)."""
-    path = Path(path)
-    stem = path.name
-    for suffix in ('.tmp', '.mcap'):
-        if stem.endswith(suffix):
-            stem = stem[:-len(suffix)]
-    return path.with_name(f'{stem}.salvaged.mcap')
-
-
-def _batch_of(path: Path, custom: dict | None = None) -> int | None:
-    if custom and str(custom.get('batch', '')).isdigit():
-        return int(custom['batch'])
-    m = _BATCH_IN_NAME.search(path.name)
-    return int(m.group(1)) if m else None
-
-
-def salvage_log(path, out=None, scan: ScanResult | None = None) -> dict:
-    """Write the intact messages of a damaged log to a new, finished batch log.
-
-    Returns {'out', 'messages', 'counts', 'reason'}. Raises BatchLogError when the file
-    is complete (nothing to salvage) or holds no complete chunk.
-    """
-    path = Path(path)
-    scan = scan or scan_mcap(path)
-    if scan.complete:
-        raise BatchLogError(f'{path}: the file is complete; nothing to salvage')
-    if not scan.messages:
-        raise BatchLogError(f'{path}: nothing salvageable ({scan.reason}; no complete chunk '
-                            'before the damage)')
-    out = Path(out) if out is not None else salvaged_path(path)
-    custom = {'incomplete': 'true', 'salvaged_from': path.name,
-              'messages_salvaged': len(scan.messages),
-              'salvage_reason': scan.reason, 'bytes_read': scan.stop_offset,
-              'bytes_total': scan.size}
-    writer = BatchLogWriter(out, batch=_batch_of(path) or 0, custom_data=custom)
-    try:
-        topics = {}
-        for cid, (topic, sid, _enc, meta) in sorted(scan.channels.items()):
-            name, _senc, text = scan.schemas.get(sid, (None, None, None))
-            if name is None:
-                continue   # a channel whose schema was lost: its messages cannot be typed
-            try:
-                qos = parse_qos_metadata(meta.get('offered_qos_profiles', '')) or None
-            except ValueError:
-                qos = None
-            writer.add_topic(topic, name, qos, definition=text,
-                             type_hash_str=meta.get('topic_type_hash', ''))
-            topics[cid] = topic
-        for cid, log_time, pub_time, data in sorted(scan.messages, key=lambda m: m[1]):
-            if cid in topics:
-                writer.write(topics[cid], data, log_time, pub_time)
-        writer.close()
-    except BaseException:
-        writer.abort()
-        raise
-    counts = {}
-    for cid, *_ in scan.messages:
-        if cid in topics:
-            counts[topics[cid]] = counts.get(topics[cid], 0) + 1
-    return {'out': out, 'messages': sum(counts.values()), 'counts': counts,
-            'reason': scan.reason}
-
 
 # ------------------------------------------------------------------- batch data, models
 
 def log_batch(log: dict, path=None) -> int:
     """The batch index of a read log: its custom_data, its file name, its measurements."""
-    b = _batch_of(Path(path or ''), log['metadata'].get('custom_data') or {})
+    b = batch_of(Path(path or ''), log['metadata'].get('custom_data') or {})
     if b is not None:
         return b
     meas = log['topics'].get(names.MEASUREMENT, {}).get('messages', [])
@@ -324,20 +47,41 @@ def log_batch(log: dict, path=None) -> int:
     raise BatchLogError(f'{path}: cannot tell which batch the log holds')
 
 
+_NOT_FRESH = {MeasurementMsg.INPUT_HELD: 'held', MeasurementMsg.INPUT_REJECTED: 'rejected'}
+
+
 def batch_from_log(log: dict, cfg: dict, batch: int):
-    """BatchData, ControlResults and the plant's END detail of one batch, from its MCAP."""
+    """BatchData, ControlResults and the plant's END detail of one batch, from its MCAP.
+
+    The inputs are what the plant applied (each measurement's u_applied), never the MPC's
+    proposals. The ControlResults are per sample: the proposal the plant applied, or, where
+    it applied its safe input instead, a fallback result with that input, status
+    'held' / 'rejected' and no solve time."""
     meas = sorted((msg for _, _, msg in log['topics'][names.MEASUREMENT]['messages']
                    if msg.batch == batch), key=lambda m: m.sample)
-    inputs = sorted((msg for _, _, msg in log['topics'][names.CONTROL_INPUT]['messages']
-                     if msg.batch == batch), key=lambda m: m.sample)
+    proposals = {int(msg.sample): msg for _, _, msg in
+                 log['topics'].get(names.CONTROL_INPUT, {}).get('messages', [])
+                 if msg.batch == batch}
     K = n_samples(cfg)
-    if [m.sample for m in meas] != list(range(K + 1)) or \
-            [m.sample for m in inputs] != list(range(K)):
+    if [m.sample for m in meas] != list(range(K + 1)):
         raise ValueError(f'batch {batch} log is incomplete: {len(meas)} measurements '
-                         f'(need {K + 1}), {len(inputs)} inputs (need {K})')
-    results = [control_from_msg(m) for m in inputs]
+                         f'(need {K + 1})')
+    applied = [np.array(m.u_applied, dtype=float) for m in meas[1:]]
+    if any(u.size == 0 for u in applied):
+        raise ValueError(f'batch {batch} log has measurements without the applied input')
+    results = []
+    for k, (u, m) in enumerate(zip(applied, meas[1:])):
+        status = _NOT_FRESH.get(int(m.input_status))
+        if status is None:
+            if k not in proposals:
+                raise ValueError(f'batch {batch} log is incomplete: no proposal for sample '
+                                 f'{k}, which the plant applied')
+            results.append(control_from_msg(proposals[k]))
+        else:
+            results.append(ControlResult(u=u, status=status, solve_us=float('nan'),
+                                         fallback=True))
     data = batch_data(batch, cfg['plant']['dt'], [measurement_from_msg(m) for m in meas],
-                      [r.u for r in results], reference_trajectory(cfg))
+                      applied, reference_trajectory(cfg))
     ends = [msg for _, _, msg in log['topics'].get(names.BATCH_EVENT, {}).get('messages', [])
             if msg.batch == batch and msg.event == BatchEvent.END]
     end_detail = json.loads(ends[-1].detail_json) if ends else {}
@@ -392,7 +136,8 @@ def _estimate_doc(model: LpvModel, method: str, from_batch: int, source: str) ->
             'source': source, 'theta_known': bool(model.theta_known),
             'theta_hat': np.asarray(model.theta_hat, float).tolist(),
             'd_hat': np.asarray(model.d_hat, float).tolist(),
-            'u_ff': None if model.u_ff is None else np.asarray(model.u_ff, float).tolist()}
+            'u_ff': None if model.u_ff is None else np.asarray(model.u_ff, float).tolist(),
+            'b_hat': None if model.b_hat is None else np.asarray(model.b_hat, float).tolist()}
 
 
 def write_estimates(path, estimates: list, method: str) -> Path:
@@ -503,7 +248,10 @@ def inspect_log(path, cfg: dict | None = None) -> dict:
             if m.event == BatchEvent.END]
     if ends:
         rep['missed_samples'] = int(ends[-1].missed_samples)
-    if custom.get('incomplete') == 'true':
+    if custom.get('incomplete') == 'true' and 'salvaged_from' not in custom:
+        rep['status'] = 'salvaged'   # finished by its writer, but marked incomplete
+        rep['message'] = f"incomplete ({custom.get('incomplete_reason', '?')})"
+    elif custom.get('incomplete') == 'true':
         rep['status'] = 'salvaged'
         rep['message'] = (f"salvaged from {custom.get('salvaged_from', '?')}: "
                           f"{custom.get('messages_salvaged', '?')} messages; incomplete "
@@ -542,7 +290,7 @@ def _inspect_damaged(path: Path, rep: dict, error: str) -> dict:
         cid = next(c for c, ch in scan.channels.items() if ch[0] == topic)
         rep['topics'][topic] = {'type': types.get(scan.channels[cid][1], '?'), 'count': n}
     rep['message_count'] = len(scan.messages)
-    rep['batch'] = _batch_of(path)
+    rep['batch'] = batch_of(path)
     rep['error_norm_note'] = 'n/a: the log is not complete'
     return rep
 

@@ -21,7 +21,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 from mcap.reader import make_reader
 
-from mlmpc_learner.batch_log import BatchLogError, parse_qos_metadata, read_batch_log
+from mlmpc_learner.bag import BatchLogError, parse_qos_metadata, read_batch_log
 
 __all__ = ['ReplayError', 'ReplayTopic', 'Replayer', 'message_class', 'qos_from_profiles',
            'load_messages']

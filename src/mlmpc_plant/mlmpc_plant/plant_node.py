@@ -1,12 +1,19 @@
 """The plant node: simulates the configured batch plant (mlmpc_core.plants) and publishes a
 measurement and /clock every sample; applies the MPC's input with a zero-order hold.
 
+Each measurement also says what the plant applied over the interval that just ended
+(u_applied, input_status): the MPC's input, fresh, or its safe input when none came in time
+(missed) or the one that came was malformed. The record is built from that.
+
 Timing modes (parameter `timing_mode`):
 - lockstep: sim time; after publishing sample k the plant waits for the input of sample k
-  before integrating to k+1. If none arrives within `input_timeout_s` of wall time it holds
-  the last input and counts a missed sample. Same seed, same numbers as the offline loop.
-- realtime: a wall timer advances one sample every dt / rate_factor; the plant holds the
-  last input it has; a sample whose own input had not arrived is counted as missed.
+  before integrating to k+1. If none arrives within `input_timeout_s` of wall time it applies
+  its safe input and counts a missed sample. Same seed, same numbers as the offline loop.
+- realtime: a wall timer advances one sample every dt / rate_factor; a sample whose input
+  had not arrived by then gets the safe input and is counted as missed.
+
+Safe input (`safe_input`): 'hold' keeps the last applied input; a number moves towards that
+value as fast as the delta u bounds allow, inside the input bounds.
 """
 from __future__ import annotations
 
@@ -20,13 +27,15 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from mlmpc_core.plants import make_plant
+from mlmpc_core.sequence import Drops, start_rejection
 from mlmpc_core.summary import jsonable
 from mlmpc_core.trajectory_stats import median_p99
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
 from mlmpc_ros.convert import measurement_to_msg, stamp
-from mlmpc_ros.params import declare, declare_config, enforce
+from mlmpc_ros.diagnostics import DiagnosticsPublisher
+from mlmpc_ros.params import declare, declare_auth, declare_config, enforce
 from mlmpc_ros.spin import run_node
 
 TIMING_MODES = ('lockstep', 'realtime')
@@ -36,18 +45,41 @@ def latency_stats(latencies_ms: list[float]) -> dict:
     return {**median_p99(latencies_ms), 'count': len(latencies_ms)}
 
 
+def parse_safe_input(value: str, u_min: float, u_max: float):
+    """'hold' -> None; a number inside [u_min, u_max] -> float; else ValueError."""
+    if value == 'hold':
+        return None
+    u = float(value)
+    if not u_min <= u <= u_max:
+        raise ValueError(f'{u} outside the input bounds [{u_min:g}, {u_max:g}]')
+    return u
+
+
 class PlantNode(Node):
     def __init__(self):
         super().__init__('plant')
         self.cfg = declare_config(self)
+        self.auth = declare_auth(self)
+        m = self.cfg['mpc']
+        self.u_bounds = (float(m['u_min']), float(m['u_max']))
+        self.du_bounds = (float(m['du_min']), float(m['du_max']))
         declare(self, 'timing_mode', 'lockstep', 'lockstep | realtime',
                 constraints='one of: ' + ', '.join(TIMING_MODES))
         declare(self, 'input_timeout_s', 5.0,
-                'lockstep: wall seconds to wait for an input before holding the last')
+                'lockstep: wall seconds to wait for an input before applying the safe one')
         declare(self, 'rate_factor', 1.0, 'realtime: sim seconds per wall second')
         declare(self, 'min_measurement_subscribers', 2,
                 'a batch starts only once this many readers (MPC, learner) are matched on '
                 'the measurement topic, so sample 0 reaches them')
+        declare(self, 'safe_input', 'hold', "input applied when none came in time: 'hold' "
+                '(the last applied) or a value inside the input bounds')
+
+        def safe_ok(v):
+            try:
+                parse_safe_input(v, *self.u_bounds)
+                return True
+            except ValueError:
+                return False
         checks = {
             'timing_mode': (lambda v: v in TIMING_MODES and not self.running,
                             f'must be one of {TIMING_MODES}, and not changed mid-batch'),
@@ -55,6 +87,8 @@ class PlantNode(Node):
             'rate_factor': (lambda v: v > 0 and not self.running,
                             'must be > 0, and not changed mid-batch'),
             'min_measurement_subscribers': (lambda v: v >= 0, 'must be >= 0'),
+            'safe_input': (safe_ok, "must be 'hold' or a number inside the input bounds "
+                           f'{list(self.u_bounds)}'),
         }
         self.running = False
         enforce(self, checks)
@@ -62,15 +96,14 @@ class PlantNode(Node):
         self.plant = make_plant(self.cfg)
         self.K = self.plant.n_samples
         self.sample_seconds = self.plant.dt * 60.0  # dt is in minutes; ROS time in seconds
-        self.batch = 0
+        self.batch = self.attempt = 0
+        self.last_started = None  # (batch, attempt) of the last run; None: a fresh plant
         self.k = 0
-        self.u_last = np.array([float(self.cfg['mpc']['u_init'])])
+        self.u_last = np.array([float(m['u_init'])])
         self.u_fresh = None  # input received for the current sample, if any
         self.published_at = 0.0  # perf_counter of the current sample's measurement
-        self.latencies_ms: list[float] = []
-        self.missed = 0
-        self.rejected_inputs = 0
-        self.stale_inputs = 0
+        self.drops = Drops()
+        self._reset_counts()
         self.timer = None
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)  # the plant drives sim time
 
@@ -80,15 +113,37 @@ class PlantNode(Node):
         self.create_subscription(ControlInput, names.CONTROL_INPUT, self.on_input, qos.SAMPLE)
         self.create_service(StartBatch, names.START_BATCH, self.on_start_batch)
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
+        self.diagnostics = DiagnosticsPublisher(self, 'plant', lambda: {  # /diagnostics, 1 Hz
+            'batch': self.batch, 'attempt': self.attempt, 'sample': self.k,
+            'running': self.running, 'missed_samples': len(self.held) - self.rejected_inputs,
+            'held_inputs': len(self.held), 'rejected_inputs': self.rejected_inputs,
+            'late_inputs': len(self.late), 'dropped': self.drops.total()})
         self.get_logger().info(
             f'plant {self.cfg["plant"]["kind"]}: {self.K} samples of {self.plant.dt} min, '
             f'timing {self.get_parameter("timing_mode").value}')
 
+    def _reset_counts(self) -> None:
+        """Counts of one batch; what comes between batches goes to the next one's END."""
+        self.latencies_ms: list[float] = []
+        self.held: list[int] = []  # intervals that got the safe input
+        self.late: list[int] = []  # samples whose input came after the plant moved on
+        self.rejected_inputs = 0
+
     # --- batch life cycle ------------------------------------------------------------
     def on_start_batch(self, request, response):
         response.n_samples, response.dt = self.K, float(self.plant.dt)
-        if self.running:
-            response.accepted, response.reason = False, f'batch {self.batch} is still running'
+        reason = self.auth.rejection(request)
+        run = (int(request.batch), int(request.attempt))
+        if not reason and self.running:
+            reason = f'batch {self.batch} attempt {self.attempt} is still running'
+        if not reason:
+            reason = start_rejection(run, self.last_started)
+        if reason:
+            if 'still running' not in reason:
+                self.drops.add('start_batch', reason)
+                self.get_logger().warn(f'start of batch {run[0]} attempt {run[1]} refused: '
+                                       f'{reason}')
+            response.accepted, response.reason = False, reason
             return response
         need = self.get_parameter('min_measurement_subscribers').value
         have = self.pub_meas.get_subscription_count()
@@ -104,24 +159,26 @@ class PlantNode(Node):
             scenario = json.loads(request.scenario_json) if request.scenario_json else {}
             if not isinstance(scenario, dict):
                 raise ValueError('scenario_json must be a JSON object')
-            m0 = self.plant.start_batch(int(request.batch), **scenario)
+            m0 = self.plant.start_batch(run[0], **scenario)
         except (ValueError, TypeError) as exc:
             response.accepted, response.reason = False, f'cannot start batch: {exc}'
             return response
-        self.batch, self.k = int(request.batch), 0
-        self.missed = self.rejected_inputs = self.stale_inputs = 0
-        self.latencies_ms = []
+        self.batch, self.attempt = run
+        self.last_started = run
+        self.k = 0
+        self.u_last = np.array([float(self.cfg['mpc']['u_init'])])
         self.u_fresh = None
         self.running = True
         theta = float(getattr(self.plant, 'theta', float('nan')))
         self._event(BatchEvent.START, json.dumps({  # RBD: theta is only known at the end
             'scenario': scenario, 'theta': theta if np.isfinite(theta) else None}))
-        self._publish(m0)
+        self._publish(m0, None, Measurement.INPUT_NONE)
         if self.get_parameter('timing_mode').value == 'realtime':
             period = self.sample_seconds / self.get_parameter('rate_factor').value
             self.timer = self.create_timer(period, self.on_realtime_tick, clock=self.wall)
-        else:
-            self.timer = self.create_timer(0.005, self.on_lockstep_watchdog, clock=self.wall)
+        else:  # fires only when an input is late: reset at every measurement
+            self.timer = self.create_timer(self.get_parameter('input_timeout_s').value,
+                                           self.on_input_timeout, clock=self.wall)
         response.accepted, response.reason = True, ''
         return response
 
@@ -129,26 +186,38 @@ class PlantNode(Node):
         # batches follow each other on one continuous sim clock
         return ((self.batch - 1) * self.K + k) * self.sample_seconds
 
-    def _publish(self, m) -> None:
+    def _publish(self, m, u_applied, input_status: int) -> None:
         t = self._sim_seconds(m.k)
-        msg = measurement_to_msg(m, t)
+        msg = self.auth.sign(measurement_to_msg(m, t, self.attempt, u_applied, input_status))
         self.published_at = time.perf_counter()
         self.pub_meas.publish(msg)
         # /clock after the measurement: the MPC's executor then takes the sample first
         self.pub_clock.publish(Clock(clock=msg.header.stamp))
 
     def _event(self, kind: int, detail: str, missed: int = 0) -> None:
-        ev = BatchEvent(batch=self.batch, event=kind, n_samples=self.K,
+        ev = BatchEvent(batch=self.batch, attempt=self.attempt, event=kind, n_samples=self.K,
                         missed_samples=missed, detail_json=detail)
         ev.header.stamp = stamp(self._sim_seconds(self.k))
-        self.pub_event.publish(ev)
+        self.pub_event.publish(self.auth.sign(ev))
 
-    def _advance(self) -> None:
-        """Integrate over sample k with the input held, publish sample k+1."""
-        m = self.plant.step(self.u_last)
+    def _safe_input(self) -> np.ndarray:
+        target = parse_safe_input(self.get_parameter('safe_input').value, *self.u_bounds)
+        if target is None:
+            return self.u_last
+        u = np.clip(target, self.u_last + self.du_bounds[0], self.u_last + self.du_bounds[1])
+        return np.clip(u, *self.u_bounds)
+
+    def _advance(self, u: np.ndarray, input_status: int) -> None:
+        """Integrate over sample k with u held, publish sample k+1 with what was applied."""
+        if input_status != Measurement.INPUT_FRESH:
+            self.held.append(self.k)
+        self.u_last = u
+        m = self.plant.step(u)
         self.k = m.k
         self.u_fresh = None
-        self._publish(m)
+        if self.timer is not None and self.get_parameter('timing_mode').value == 'lockstep':
+            self.timer.reset()
+        self._publish(m, u, input_status)
         if self.k >= self.K:
             self._end_batch()
 
@@ -158,61 +227,79 @@ class PlantNode(Node):
             self.destroy_timer(self.timer)
             self.timer = None
         truth = self.plant.truth(self.batch)
+        missed = len(self.held) - self.rejected_inputs
         detail = {'loop_latency_ms': latency_stats(self.latencies_ms),
                   'loop_latency_samples_ms': self.latencies_ms,
-                  'missed_samples': self.missed, 'rejected_inputs': self.rejected_inputs,
-                  'stale_inputs': self.stale_inputs,
+                  'missed_samples': missed, 'rejected_inputs': self.rejected_inputs,
+                  'held_samples': self.held, 'late_inputs': self.late,
+                  'dropped': self.drops.take(),
                   # the plant's own terms for the figures (never read by an estimator);
                   # the state and input trajectories are in the samples already
                   'truth': {key: np.asarray(value).tolist() for key, value in truth.items()
                             if key not in ('x', 'u')}}
-        self._event(BatchEvent.END, json.dumps(jsonable(detail)), self.missed)  # NaN -> null
-        self.get_logger().info(f'batch {self.batch} done: missed {self.missed}, '
-                               f'latency {detail["loop_latency_ms"]}')
+        self._event(BatchEvent.END, json.dumps(jsonable(detail)), missed)  # NaN -> null
+        self.get_logger().info(f'batch {self.batch} attempt {self.attempt} done: missed '
+                               f'{missed}, latency {detail["loop_latency_ms"]}')
+        self._reset_counts()
 
     # --- inputs ----------------------------------------------------------------------
     def on_input(self, msg: ControlInput) -> None:
-        if not self.running or msg.batch != self.batch or msg.sample != self.k:
-            self.stale_inputs += 1  # an input for another sample never moves this one
+        reason = self.auth.rejection(msg)
+        if not reason and (not self.running or (msg.batch, msg.attempt)
+                           != (self.batch, self.attempt)):
+            reason = f'not the running batch: batch {msg.batch} attempt {msg.attempt}'
+        if not reason and msg.sample > self.k:
+            reason = f'from the future: sample {msg.sample}, the plant is at {self.k}'
+        if reason:
+            self.drops.add('control_input', reason)
+            return
+        if msg.sample < self.k:  # a real input that came after the plant moved on
+            if msg.sample in self.held and msg.sample not in self.late:
+                self.late.append(int(msg.sample))
+            else:  # that sample had its input already: a copy (a replay)
+                self.drops.add('control_input', f'duplicate: sample {msg.sample} already '
+                               'had its input')
             return
         u = np.array(msg.u, dtype=float)
+        status = Measurement.INPUT_FRESH
         if u.shape != self.u_last.shape or not np.all(np.isfinite(u)):
             self.rejected_inputs += 1
-            self.get_logger().warn(f'batch {self.batch} sample {self.k}: input {msg.u} '
-                                   'rejected (shape or non-finite); holding the last input')
-            u = self.u_last
+            self.get_logger().warn(f'batch {self.batch} sample {self.k}: input {list(msg.u)} '
+                                   'rejected (shape or non-finite); applying the safe input')
+            u, status = self._safe_input(), Measurement.INPUT_REJECTED
         self.latencies_ms.append((time.perf_counter() - self.published_at) * 1e3)
-        self.u_last = u
         if self.get_parameter('timing_mode').value == 'lockstep':
-            self._advance()
+            self._advance(u, status)
         else:
-            self.u_fresh = u
+            self.u_fresh = (u, status)
 
-    def on_lockstep_watchdog(self) -> None:
+    def on_input_timeout(self) -> None:
         if not self.running:
             return
-        timeout = self.get_parameter('input_timeout_s').value
-        if time.perf_counter() - self.published_at > timeout:
-            self.missed += 1
-            self.get_logger().warn(f'batch {self.batch} sample {self.k}: no input within '
-                                   f'{timeout} s; holding {self.u_last.tolist()}')
-            self._advance()
+        u = self._safe_input()
+        self.get_logger().warn(f'batch {self.batch} sample {self.k}: no input within '
+                               f'{self.get_parameter("input_timeout_s").value} s; '
+                               f'applying {u.tolist()}')
+        self._advance(u, Measurement.INPUT_HELD)
 
     def on_realtime_tick(self) -> None:
         if not self.running:
             return
         if self.u_fresh is None:
-            self.missed += 1
-        self._advance()
+            self._advance(self._safe_input(), Measurement.INPUT_HELD)
+        else:
+            self._advance(*self.u_fresh)
 
     def on_status(self, request, response):
         response.node = self.get_fully_qualified_name()
         response.state = 'running' if self.running else 'idle'
         response.batch, response.sample = self.batch, self.k
-        response.missed_samples = self.missed
+        response.missed_samples = len(self.held) - self.rejected_inputs
         response.rejected_measurements = 0
-        response.detail_json = json.dumps({'rejected_inputs': self.rejected_inputs,
-                                           'stale_inputs': self.stale_inputs,
+        response.detail_json = json.dumps({'attempt': self.attempt,
+                                           'rejected_inputs': self.rejected_inputs,
+                                           'late_inputs': len(self.late),
+                                           'dropped': self.drops.total(),
                                            'timing_mode': self.get_parameter('timing_mode').value})
         return response
 

@@ -23,9 +23,15 @@ def stamp_ns(t: Time) -> int:
     return int(t.sec) * 1_000_000_000 + int(t.nanosec)
 
 
-def measurement_to_msg(m: Measurement, sim_seconds: float) -> MeasurementMsg:
-    msg = MeasurementMsg(batch=int(m.batch), sample=int(m.k), t=float(m.t),
-                         y=[float(v) for v in np.ravel(m.y)], x=[float(v) for v in np.ravel(m.x)])
+def measurement_to_msg(m: Measurement, sim_seconds: float, attempt: int = 1,
+                       u_applied=None, input_status: int = 0) -> MeasurementMsg:
+    """u_applied / input_status: what the plant held over the interval ending at m.k."""
+    msg = MeasurementMsg(batch=int(m.batch), attempt=int(attempt), sample=int(m.k),
+                         t=float(m.t), y=[float(v) for v in np.ravel(m.y)],
+                         x=[float(v) for v in np.ravel(m.x)],
+                         u_applied=[] if u_applied is None else
+                         [float(v) for v in np.ravel(u_applied)],
+                         input_status=int(input_status))
     msg.header.stamp = stamp(sim_seconds)
     msg.header.frame_id = 'plant'
     return msg
@@ -36,8 +42,10 @@ def measurement_from_msg(msg: MeasurementMsg) -> Measurement:
                        y=np.array(msg.y, dtype=float), x=np.array(msg.x, dtype=float))
 
 
-def control_to_msg(res: ControlResult, batch: int, k: int, measurement_stamp: Time) -> ControlInput:
-    msg = ControlInput(batch=int(batch), sample=int(k), u=[float(v) for v in np.ravel(res.u)],
+def control_to_msg(res: ControlResult, batch: int, attempt: int, k: int,
+                   measurement_stamp: Time) -> ControlInput:
+    msg = ControlInput(batch=int(batch), attempt=int(attempt), sample=int(k),
+                       u=[float(v) for v in np.ravel(res.u)],
                        status=str(res.status), fallback=bool(res.fallback),
                        solve_us=float(res.solve_us), measurement_stamp=measurement_stamp)
     msg.header.stamp = measurement_stamp
@@ -50,19 +58,28 @@ def control_from_msg(msg: ControlInput) -> ControlResult:
                          solve_us=float(msg.solve_us), fallback=bool(msg.fallback))
 
 
-def model_to_msg(model: LpvModel, method: str) -> ModelUpdate:
+def model_to_msg(model: LpvModel, method: str, attempt: int = 1,
+                 u_prev=None) -> ModelUpdate:
+    """u_prev: the MPC's batch-to-batch memory to go with the model (None: not sent)."""
     def optional(values):  # None travels as an empty array
-        return [] if values is None else values.tolist()
-    return ModelUpdate(batch=int(model.batch), theta_hat=model.theta_hat.tolist(),
-                       d_hat=model.d_hat.tolist(), u_ff=optional(model.u_ff),
-                       b_hat=optional(model.b_hat),
-                       theta_known=bool(model.theta_known), method=method)
+        return [] if values is None else np.asarray(values, float).reshape(-1).tolist()
+    return ModelUpdate(batch=int(model.batch), attempt=int(attempt),
+                       theta_hat=model.theta_hat.tolist(), d_hat=model.d_hat.tolist(),
+                       u_ff=optional(model.u_ff), b_hat=optional(model.b_hat),
+                       u_prev=optional(u_prev), theta_known=bool(model.theta_known),
+                       method=method)
+
+
+def _optional(values):
+    return np.array(values, dtype=float) if len(values) else None
 
 
 def model_from_msg(msg: ModelUpdate) -> LpvModel:
-    def optional(values):
-        return np.array(values, dtype=float) if len(values) else None
     return LpvModel(batch=int(msg.batch), theta_hat=np.array(msg.theta_hat, dtype=float),
                     d_hat=np.array(msg.d_hat, dtype=float), theta_known=bool(msg.theta_known),
-                    u_ff=optional(msg.u_ff),
-                    b_hat=optional(getattr(msg, 'b_hat', ())))  # logs older than b_hat
+                    u_ff=_optional(msg.u_ff), b_hat=_optional(getattr(msg, 'b_hat', ())))
+
+
+def memory_from_msg(msg: ModelUpdate):
+    """The previous batch's applied input sent with the model, or None."""
+    return _optional(getattr(msg, 'u_prev', ()))

@@ -34,6 +34,21 @@ def declare_config(node) -> dict:
         raise SystemExit(f'{node.get_name()}: bad config: {exc}') from exc
 
 
+def declare_auth(node):
+    """Declare `campaign_id` / `auth_key_file` (read-only); the node's CampaignAuth."""
+    from .auth import AuthError, CampaignAuth
+    declare(node, 'campaign_id', '', 'campaign this node belongs to; messages of any other '
+            'are dropped (empty: any)', read_only=True)
+    declare(node, 'auth_key_file', '', 'campaign key (mode 0600) that signs and checks '
+            'commands and samples; empty: no checks (a passive learner on a replay)',
+            read_only=True)
+    try:
+        return CampaignAuth.from_files(node.get_parameter('campaign_id').value,
+                                       node.get_parameter('auth_key_file').value)
+    except AuthError as exc:
+        raise SystemExit(f'{node.get_name()}: {exc}') from exc
+
+
 def enforce(node, checks: dict) -> None:
     """Parameter checks {name: (predicate, message)}: the declared values must pass now
     (else SystemExit naming the parameter), and a later change that fails its check is

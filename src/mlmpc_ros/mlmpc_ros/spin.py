@@ -1,35 +1,77 @@
-"""The one main() of every node: init, construct, spin until SIGINT or shutdown."""
+"""The one main() of every node: init, construct, spin until a stop signal, the parent's
+death, or shutdown."""
 from __future__ import annotations
 
 import gc
+import os
+import signal
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+# SIGHUP: the terminal closed. SIGTERM: a supervisor, or the parent-death signal the
+# launcher arms. Both end the node as Ctrl-C does.
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+# How often the loop gets back to Python: bounds the delay of a signal and of the
+# parent check.
+POLL_S = 0.25
 
 
 def run_node(node_class, args=None) -> int:
     """A node whose constructor raises SystemExit (bad config or parameter) exits 2 with
-    the message; SIGINT ends it cleanly with the node's `close()` (if any) called."""
-    rclpy.init(args=args)
+    the message. SIGINT, SIGTERM, SIGHUP or the parent's death end it cleanly: its
+    `close()` (if any) is called while the context is still up, no traceback."""
+    # Our handlers, not rclpy's: rclpy's would shut the context down from inside the
+    # signal (so close() could not publish) and raise from wherever the loop is.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop: list[int] = []
+    constructing = [True]
+
+    def on_signal(signum, _frame):
+        stop.append(signum)
+        if constructing[0]:  # a constructor may wait (for a service, a file): leave it
+            raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
+    parent = os.getppid()
     try:
-        node = node_class()
-    except SystemExit as exc:
-        print(exc, file=sys.stderr)
+        try:
+            node = node_class()
+        except SystemExit as exc:
+            print(exc, file=sys.stderr)
+            return 2
+        finally:
+            constructing[0] = False
+        _spin(node, lambda: not stop and os.getppid() == parent)
+        return 0
+    except KeyboardInterrupt:  # a stop signal while the node was being built
+        return 0
+    finally:
         rclpy.try_shutdown()
-        return 2
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _spin(node, keep_going) -> None:
+    """spin_once in a loop, so the signal handlers and the parent check get to run."""
     # Everything built so far (imports, the plant, the QP) lives as long as the node:
-    # moving it out of the collector's reach keeps full collections, and their pauses of
-    # milliseconds, out of the per-sample loop.
+    # moving it out of the collector's reach keeps full collections, and their pauses
+    # of milliseconds, out of the per-sample loop.
     gc.collect()
     gc.freeze()
+    executor = SingleThreadedExecutor()
     try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
+        executor.add_node(node)
+        while keep_going() and rclpy.ok():
+            executor.spin_once(timeout_sec=POLL_S)
+    except ExternalShutdownException:
         pass
     finally:
-        if hasattr(node, 'close'):
-            node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        try:
+            if hasattr(node, 'close'):
+                node.close()
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()

@@ -84,6 +84,12 @@ class IlcFeedforward:
     def end_batch(self) -> None:
         pass
 
+    def set_memory(self, u_prev) -> None:
+        pass  # open loop: no batch-to-batch memory beyond u_ff
+
+    def align(self, k: int, u_last: float) -> None:
+        self.u_last = float(u_last)
+
     def stats(self) -> dict:
         return {'qp_solve_us': {'median': 0.0, 'p99': 0.0}, 'fallback_count': 0,
                 'samples': self.samples}
