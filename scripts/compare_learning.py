@@ -15,10 +15,11 @@ warm     unit A (seed s, default plant, 6 batches) is the source; unit B (seed s
 within   default campaign (fouling 0.09 -> 0.05 before batch 7), online adaptation off
          and on, against the exact-model bound (nmpc) of the same seed; m1, m1_ls, m2.
 noise03  plant.noise_std 0.3, off and on: every batch's ratio on / off.
-claims   tests/test_reproduction.py's own assertions on runs with the adaptation on (m1,
-         m2; m3 and ilmpc refuse it and run as they are).
+claims   tests/test_reproduction.py's own assertions on runs with the adaptation on
+         (every ML-MPC method; the nmpc bound as it is).
 rbd      warm start on the reactive batch distillation: source 3 batches of
-         config/rbd_m1.yaml, new unit with the 10 % larger wet charge, batch 1 cold / warm.
+         config/rbd_m1.yaml, new unit with the 10 % larger wet charge, batch 1 cold / warm;
+         and the 15-batch RBD campaign with the adaptation off and on.
 qpcost   median OSQP update + solve time per sample, off and on, and on the samples where
          a correction reached the QP (P changes: a refactorisation), batch 7, seed 0.
 figure   OUT/learning.png: unit B (seed 5, theta 0.07, fouling to 0.05 at batch 7), m1_ls.
@@ -167,14 +168,15 @@ def part_claims(r: Runner) -> list[str]:
     """test_reproduction's assertions, unchanged, on runs with the adaptation on."""
     sys.path.insert(0, str(REPO / 'tests'))
     import test_reproduction as tr
-    specs = {f'claims_{m}': (None, (f'learner.method={m}',)) for m in ('m3', 'ilmpc', 'nmpc')}
-    specs.update({f'claims_{m}_on': (None, (f'learner.method={m}', *ON)) for m in ('m1', 'm2')})
-    specs['claims_ilmpc_const'] = (None, ('learner.method=ilmpc',
-                                          'plant.theta_schedule={1: 0.09}', 'batches=12'))
+    specs = {'claims_nmpc': (None, ('learner.method=nmpc',))}
+    specs.update({f'claims_{m}_on': (None, (f'learner.method={m}', *ON))
+                  for m in ('m1', 'm2', 'm3', 'ilmpc')})
+    specs['claims_ilmpc_const_on'] = (None, ('learner.method=ilmpc', *ON, 'batches=12',
+                                             'plant.theta_schedule={1: 0.09}'))
     res = r.run(specs)
-    runs = {m: res[f'claims_{m}_on']['error_norm'] for m in ('m1', 'm2')}
-    runs.update({m: res[f'claims_{m}']['error_norm'] for m in ('m3', 'ilmpc', 'nmpc')})
-    runs['ilmpc_const'] = res['claims_ilmpc_const']['error_norm']
+    runs = {m: res[f'claims_{m}_on']['error_norm'] for m in ('m1', 'm2', 'm3', 'ilmpc',
+                                                              'ilmpc_const')}
+    runs['nmpc'] = res['claims_nmpc']['error_norm']
     checks = [('second batch <= 10 % of the first', tr.test_second_batch_at_most_10_percent_of_the_first, ('m1', 'm2')),
               ('recovers from the theta change within two batches', tr.test_recovers_from_the_theta_change_within_two_batches, ('m1', 'm2')),
               ('Method 3 decreases over batches 1-6', tr.test_method3_decreases_over_batches_1_to_6, (None,)),
@@ -188,26 +190,46 @@ def part_claims(r: Runner) -> list[str]:
             try:
                 fn(runs, m) if m else fn(runs)
                 verdict = 'holds'
-            except AssertionError as exc:
-                verdict = f'fails: {str(exc).splitlines()[0][:120]}'
+            except AssertionError:
+                verdict = 'fails'
             rows.append(f'| {text} | {m or "-"} | {verdict} |')
+    rows += ['', '| the recovery claim, part by part | m1 | m2 |', '|---|---|---|']
+    parts = [('the jump is real: e7 > 2 e6', lambda x: x[6] > 2 * x[5]),
+             ('back within two batches: min(e8, e9) <= 1.2 max(e6, e_nmpc)',
+              lambda x: any(x[b - 1] <= 1.2 * max(x[5], runs['nmpc'][b - 1]) for b in (8, 9))),
+             ('90 % of the jump gone by e9', lambda x: x[6] - x[8] >= 0.9 * (x[6] - x[5]))]
+    for text, cond in parts:
+        rows.append(f'| {text} | ' + ' | '.join('holds' if cond(runs[m]) else 'fails'
+                                               for m in ('m1', 'm2')) + ' |')
     rows.append('')
     rows.append('e_i with the adaptation on: ' + '; '.join(
-        f'{m}: ' + ', '.join(f'{v:.2f}' for v in runs[m]) for m in ('m1', 'm2')))
+        f'{m}: ' + ', '.join(f'{v:.2f}' for v in runs[m]) for m in ('m1', 'm2', 'm3', 'ilmpc')))
+    rows.append('corrections applied per batch: ' + '; '.join(
+        f'{m}: {res[f"claims_{m}_on"]["applied"]}' for m in ('m1', 'm2', 'm3', 'ilmpc')))
     return rows
 
 
 def part_rbd(r: Runner) -> list[str]:
     r.run({'rbd_A': (RBD, ('batches=3',))})
     res = r.run({'rbd_Bc': (RBD, RBD_B),
-                 'rbd_Bw': (RBD, (*RBD_B, f'learner.warm_start={r.folder("rbd_A")}'))})
+                 'rbd_Bw': (RBD, (*RBD_B, f'learner.warm_start={r.folder("rbd_A")}')),
+                 'rbd_off': (RBD, ()), 'rbd_on': (RBD, ON)})
     a = r.cache['rbd_A']['error_norm']
     c, w = res['rbd_Bc']['error_norm'], res['rbd_Bw']['error_norm']
-    return ['| RBD | e1 | e2 |', '|---|---|---|',
+    off, on = res['rbd_off']['error_norm'], res['rbd_on']['error_norm']
+    rows = ['| RBD warm start | e1 | e2 |', '|---|---|---|',
             f'| source A (nominal charge), batches 1-3: {", ".join(f"{v:.2f}" for v in a)} | | |',
             f'| B cold (22 / 22 kmol, 1 kmol water) | {c[0]:.2f} | {c[1]:.2f} |',
             f'| B warm-started from A | {w[0]:.2f} | {w[1]:.2f} |',
-            f'| warm / cold | **{w[0] / c[0]:.3f}** | {w[1] / c[1]:.3f} |']
+            f'| warm / cold | **{w[0] / c[0]:.3f}** | {w[1] / c[1]:.3f} |', '',
+            '| RBD campaign (config/rbd_m1.yaml), batch | ' + ' | '.join(
+                str(b) for b in range(1, len(off) + 1)) + ' |',
+            '|---' * (len(off) + 1) + '|',
+            '| adaptation off | ' + ' | '.join(f'{v:.2f}' for v in off) + ' |',
+            '| adaptation on | ' + ' | '.join(f'{v:.2f}' for v in on) + ' |',
+            '| corrections applied | ' + ' | '.join(str(v) for v in res['rbd_on']['applied'])
+            + ' |']
+    return rows
 
 
 def part_qpcost() -> list[str]:
@@ -279,7 +301,7 @@ def part_figure(r: Runner) -> list[str]:
         y = res[name]['error_norm']
         ax.semilogy(range(1, len(y) + 1), y, style, label=label)
     ax.axvline(6.5, color='grey', lw=0.8)
-    ax.text(6.6, ax.get_ylim()[1] * 0.5, 'fouling\n0.07 -> 0.05', fontsize=8)
+    ax.text(6.6, 12.0, 'fouling\n0.07 -> 0.05', fontsize=8)
     ax.set_xlabel('batch')
     ax.set_ylabel('||r - y||_2 over the batch (degC)')
     ax.set_title('Unit B (theta 0.07, seed 5), m1_ls; warm start from unit A (6 batches)')

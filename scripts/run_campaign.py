@@ -24,9 +24,11 @@ from mlmpc_bringup.run_folder import RunFolderError, plan_run, prepare  # noqa: 
 
 
 def print_progress(batch, n_batches, entry):
+    median = entry['qp_solve_us']['median']  # None: no QP solution was applied
     say(f"batch {batch}/{n_batches}  error_norm={entry['error_norm']:.4f}  "
-        f"qp_median_us={entry['qp_solve_us']['median']:.0f}  "
-        f"fallbacks={entry['fallback_count']}")
+        f"qp_median_us={'-' if median is None else f'{median:.0f}'}  "
+        f"fallbacks={entry['fallback_count']}"
+        + (f"  faults={len(entry['faults'])}" if entry.get('faults') else ''))
 
 
 def say(text: str, stream=None) -> None:
@@ -106,9 +108,15 @@ def main(argv=None) -> int:
         return 0
     if args.offline:
         from mlmpc_core.campaign import run_offline
-        if plan.mode == 'force':
-            from mlmpc_bringup.run_folder import remove_campaign
-            remove_campaign(plan.out_dir)
+        try:
+            if plan.mode == 'force':
+                from mlmpc_bringup.run_folder import remove_campaign
+                remove_campaign(plan.out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f'error: {out}: cannot write the campaign folder ({exc.strerror or exc})',
+                  file=sys.stderr)
+            return 2
         entries = run_offline(cfg, out, progress=print_progress)
     else:
         try:

@@ -1,6 +1,7 @@
 """/diagnostics on the real graph: every node reports about once a second; a missed sample
 (the MPC stopped with SIGSTOP) turns the plant's status to WARN; the batch logs hold
-/diagnostics."""
+/diagnostics. Also: the operator screen started with --hmi is respawned outside the
+campaign's records."""
 from __future__ import annotations
 
 import json
@@ -20,6 +21,7 @@ from mlmpc_core.summary import load_campaign  # noqa: E402
 from mlmpc_learner.bag import read_batch_log  # noqa: E402
 from mlmpc_ros.diagnostics import QOS, TOPIC, TYPE_NAME, level_of_status, \
     status_values  # noqa: E402
+from support.faults import free_port, stop_by_pid  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
@@ -31,16 +33,6 @@ KEYS = {
 }
 
 
-def stop_by_pid(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
 def test_missed_sample_turns_the_plant_warn_and_logs_hold_diagnostics(tmp_path):
     out = tmp_path / 'run'
     # realtime, 10 samples a wall second: a batch of 40 samples lasts 4 s, so the MPC can
@@ -49,7 +41,7 @@ def test_missed_sample_turns_the_plant_warn_and_logs_hold_diagnostics(tmp_path):
     argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out), '--set', 'batches=2',
             '--set', 'plant.batch_minutes=8.0', '--set', 'output.figures=false',
             '--timing', 'realtime', '--rate-factor', '120',
-            '--param', 'plant.input_timeout_s=1.0']
+            '--param', 'plant.input_timeout_s=1.0', '--hmi', '--hmi-port', str(free_port())]
     with open(tmp_path / 'launcher.txt', 'wb') as log:
         launcher = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
                                     start_new_session=True)
@@ -84,10 +76,14 @@ def test_missed_sample_turns_the_plant_warn_and_logs_hold_diagnostics(tmp_path):
                         'plant WARN after SIGSTOP of the MPC')
         os.kill(mpc_pid, signal.SIGCONT)
         stopped = None
+        # the operator screen (--hmi) is no part of the campaign: killed, it is started
+        # again, and the campaign neither fails nor counts it as a fault
+        os.kill(json.loads((out / 'logs' / 'pids.json').read_text())['hmi'], signal.SIGKILL)
         deadline = time.monotonic() + 90
         while launcher.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.1)
         assert launcher.poll() == 0, (tmp_path / 'launcher.txt').read_text()
+        assert 'HMI restarted (pid' in (tmp_path / 'launcher.txt').read_text()
     finally:
         if stopped is not None:
             os.kill(stopped, signal.SIGCONT)
@@ -112,9 +108,13 @@ def test_missed_sample_turns_the_plant_warn_and_logs_hold_diagnostics(tmp_path):
     assert any(s[1] == 'mpc' and s[4]['qp_solve_p99_us'] not in ('', 'nan') for s in seen)
     assert any(s[1] == 'learner' and s[4]['log'].endswith('.mcap.tmp')
                and int(s[4]['log_bytes']) > 0 for s in seen)
-    # the batch that lost samples says so in its summary entry
+    # the batch that lost samples says so in its summary entry; the screen's restart is
+    # in no record
     entries = {e['batch']: e for e in load_campaign(out, False)['batches']}
     assert entries[int(values['batch'])]['missed_samples'] >= 1
+    assert not any(f['kind'] == 'node_restart' for e in entries.values() for f in e['faults'])
+    restarts = out / 'logs' / 'restarts.json'
+    assert not restarts.exists() or json.loads(restarts.read_text()) == []
     # and the batch logs hold /diagnostics, the plant's WARN among them
     logged = []
     for b in (1, 2):

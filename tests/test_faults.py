@@ -1,15 +1,17 @@
 """Fault injection with real node processes and real signals (issue 9, "How it is checked").
 
 Each test runs short lockstep campaigns (8 min = 40 samples per batch) through the real
-launcher (tests/support/run_graph.py: run_campaign.py plus node parameters), and hits one
+launcher (scripts/run_campaign.py, node parameters by its --param), and hits one
 node mid-batch: SIGKILL (with and without respawn, then --resume), SIGSTOP, or a foreign
-process (tests/support/stray_peer.py) sending stray messages and calls. The numbers are
-compared with one undisturbed run of the same seed, the record with what the plant did.
+process (tests/support/stray_peer.py) sending stray messages and calls; or every file write
+fails past a size (a full disk). The numbers are compared with one undisturbed run of the
+same seed, the record with what the plant did.
 
 Node parameters of these runs (PARAMS): the plant holds its input after 1 s without one
 (`input_timeout_s`, default 5 s), and starts a batch only once 3 readers are matched on
-/plant/measurement: the MPC, the learner and this process's Watcher (or the stray peer),
-so what the test listens to is wired before sample 0.
+/plant/measurement: the MPC, the learner and this process's Watcher (4 with the stray
+peer), so what the test listens to is wired before sample 0 (discovery can lag by seconds
+on a busy machine).
 
 The launcher itself (SIGHUP / SIGTERM / SIGKILL of it, re-runs, resume with another
 config) is tests/test_launcher_signals.py and tests/test_launcher.py. Every process a test
@@ -20,6 +22,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -40,12 +43,12 @@ from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
 
-from support.faults import (K, STRAY_PEER, Campaign, Watcher, campaign_id, finished_files,
-                            kill_node_at, pid_alive, summary_entries)
+from support.faults import (K, RUN_CAMPAIGN, STRAY_PEER, Campaign, Watcher, campaign_id,
+                            finished_files, kill_node_at, pid_alive, summary_entries)
 
 B = 3  # batches of the fault runs; the hit batch is 2
 B_STRAYS = 8  # the stray peer strikes around the first batch after it is wired
-HIT_BATCH, HIT_SAMPLE = 2, 20
+HIT_BATCH, HIT_SAMPLE = 2, 10  # what this process hears may lag the plant on a busy machine
 PARAMS = {'plant': {'input_timeout_s': 1.0, 'min_measurement_subscribers': 3}}
 
 
@@ -92,7 +95,7 @@ def _signed_messages(path: Path, topic: str, cls) -> list:
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     with open(path, 'rb') as fh:
-        return [deserialize_message(message.data, cls) for _, channel, message in
+        return [deserialize_message(message.data, cls) for _, _, message in
                 make_reader(fh).iter_messages(topics=[topic])]
 
 
@@ -152,7 +155,9 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
     restart = restarts[0]
     assert (restart['node'], restart['exit_code'], restart['pid_old'], restart['restart']) \
         == (node, -9, pid, 1)
-    assert hit['degraded'] is True
+    # the MPC's batch ran on through the restart; a dead plant or learner cut the attempt,
+    # and the batch's entry is its re-run, which ran whole
+    assert hit['degraded'] is (node == 'mpc')
     if node == 'mpc':
         assert hit['attempt'] == 1
         [held] = _faults(hit, 'held_samples')
@@ -233,7 +238,7 @@ def test_sigkill_without_respawn_fails_and_resume_completes(node, watcher, basel
 # --- 2. A stopped MPC: the record holds what the plant applied ---------------------------------
 
 def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path):
-    """SIGSTOP of the MPC for 3 s at batch 2, sample ~20 (plant input_timeout_s 1 s): the
+    """SIGSTOP of the MPC for 3 s at batch 2, sample ~10 (plant input_timeout_s 1 s): the
     plant holds its input; the log's u_applied, the trajectories' u and the learner's
     BatchData are what it applied, sample by sample (the plant, simulated again with them,
     gives every logged measurement bit for bit); the held samples are marked; the MPC's
@@ -412,6 +417,12 @@ def test_stray_messages_change_nothing_and_are_all_counted(watcher, baseline, tm
     assert peer_code == 0 and not doc['error'], (doc['error'], peer_output)
     cid, past = campaign_id(out), doc['past']
     assert doc['burst'] == past + 1 <= B_STRAYS
+    # the mid-batch strike went out while that batch ran (what some strays are counted as
+    # depends on it): before the learner received its last sample
+    last_ns = max(t for t, _, m in read_batch_log(out / f'batch_{past + 1:03d}.mcap')
+                  ['topics'][names.MEASUREMENT]['messages'])
+    assert doc['struck_wall']['mid'] < last_ns / 1e9, \
+        'the machine is too busy: the peer heard its trigger only after the batch had ended'
     expected = expected_drops(cid, past)
     sent = {s['name']: s for s in doc['sent']}
     assert len(sent) == len(doc['sent']) and set(sent) == set(expected)
@@ -450,3 +461,72 @@ def test_stray_messages_change_nothing_and_are_all_counted(watcher, baseline, tm
                                   ControlInput)
         assert sorted(m.sample for m in inputs) == list(range(K)), b
         assert [auth.rejection(m) for m in inputs] == [''] * K, b
+
+
+# --- What was right before and stays right: a full disk, an unwritable folder -----------------
+
+FILE_LIMIT = 20_000  # bytes: below one batch log (~35 kB), above everything else it writes
+
+
+def _file_size_limit():
+    """In the launcher's process, inherited by its nodes: no file grows past FILE_LIMIT; a
+    write beyond fails with EFBIG ('File too large'), as on a full disk."""
+    import resource
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_LIMIT, FILE_LIMIT))
+
+
+def test_full_disk_fails_clearly_and_the_folder_resumes_once_there_is_room(baseline, tmp_path):
+    """Every batch log write fails (file size limit): the learner cannot finish batch 1, is
+    restarted up to its limit, and the campaign fails naming the cause; every cut attempt
+    is kept as a file of its own, no batch log is under a final name. With room again,
+    --resume completes the campaign with the undisturbed numbers."""
+    from mlmpc_learner.recovery import attempts_recorded
+    out = tmp_path / 'run'
+    run = Campaign(out, batches=B, preexec_fn=_file_size_limit)
+    try:
+        code = run.wait(120)
+    finally:
+        run.end()
+    learner_log = (out / 'logs' / 'learner.log').read_text(errors='replace')
+    assert code == 1, run.output
+    assert "campaign failed: node 'learner'" in run.output and 'gave up after 3 restarts' \
+        in run.output, run.output
+    assert 'cannot finish batch log ([Errno 27] File too large)' in learner_log
+    assert 'out of sequence' not in run.output + learner_log
+    _no_node_left(run)
+    assert not list(out.glob('batch_[0-9][0-9][0-9].mcap')) and not (out / 'summary.json').exists()
+    notes = re.findall(r'set aside as (\S+)', learner_log)
+    attempts = [p.name for p in attempts_recorded(out, 1)]
+    assert len(notes) == len(set(notes)) == len(attempts) == 3, (notes, attempts)
+    assert set(notes) == set(attempts)
+
+    resume = Campaign(out, '--resume', batches=None)
+    try:
+        code = resume.wait(120)
+    finally:
+        resume.end()
+    assert code == 0, resume.output
+    entries = summary_entries(out)
+    assert [(e['batch'], e['attempt']) for e in entries] == [(1, 5), (2, 1), (3, 1)]
+    assert [f['log'] for f in _faults(entries[0], 'aborted_attempt')][:3] == attempts
+    assert all((out / name).is_file() for name in attempts)
+    _assert_complete_logs(out, B)
+    _same_error_norms(entries, baseline, set(range(1, B + 1)))
+
+
+def test_unwritable_folder_is_refused_with_a_clear_message(tmp_path):
+    """--out where nothing can be created: refused before any node starts (rc 2), with a
+    message that names the folder, and no traceback."""
+    if os.geteuid() == 0:  # root writes through file modes: a kernel folder refuses it
+        target = Path('/sys/kernel/mlmpc_faults_test')
+    else:
+        parent = tmp_path / 'read_only'
+        parent.mkdir(mode=0o555)
+        target = parent / 'run'
+    proc = subprocess.run([sys.executable, str(RUN_CAMPAIGN), '--out', str(target),
+                           '--set', f'batches={B}', '--set', 'plant.batch_minutes=8.0'],
+                          capture_output=True, text=True, timeout=120)
+    assert not target.exists()
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    assert proc.returncode == 2 and str(target) in proc.stderr, proc.stderr

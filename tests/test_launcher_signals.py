@@ -25,23 +25,12 @@ from rclpy.node import Node  # noqa: E402
 
 from mlmpc_core.campaign import run_offline  # noqa: E402
 from mlmpc_core.config import load_config  # noqa: E402
+from support.faults import pid_alive  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
 SHORT = ['plant.batch_minutes=8.0', 'output.figures=false']
 K_SHORT = 40
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie still answers kill(0): look at its state
-    try:
-        return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
-    except FileNotFoundError:
-        return False
 
 
 class Launcher:
@@ -99,17 +88,17 @@ class Launcher:
             self.proc.wait(10)
         self.pids()
         for pid in self.node_pids:
-            if _pid_alive(pid):
+            if pid_alive(pid):
                 os.kill(pid, signal.SIGKILL)
 
 
 def _alive_after(pids, seconds: float, since: float) -> list[int]:
     """PIDs still alive `seconds` after `since` (returns early once none is)."""
     while time.monotonic() < since + seconds:
-        if not [p for p in pids if _pid_alive(p)]:
+        if not [p for p in pids if pid_alive(p)]:
             return []
         time.sleep(0.1)
-    return [p for p in pids if _pid_alive(p)]
+    return [p for p in pids if pid_alive(p)]
 
 
 def _assert_logs_readable(out: Path):

@@ -42,7 +42,7 @@ def test_defaults_are_off_and_bad_values_are_refused_by_name():
                            ('learner.warm_start={dir: x, batch: 0}', 'learner.warm_start')):
         with pytest.raises(ConfigError, match=name.replace('.', r'\.')):
             load_config(None, [override])
-    for method in ('m3', 'ilmpc', 'ilc', 'nmpc'):
+    for method in ('ilc', 'nmpc'):
         with pytest.raises(ConfigError, match='online_adaptation.*' + method):
             load_config(None, [f'learner.method={method}', *ON])
     assert load_config(None, ['learner.warm_start={dir: /a, batch: 3}'])['learner'][
@@ -224,9 +224,9 @@ def test_converged_batches_no_worse_than_today(default_runs):
 
 def test_noise_0_3_stays_stable_and_no_batch_ends_worse(tmp_path):
     """0.3 degC, three times the sensor noise the filter is told: it measures the noise
-    itself. 'Worse' allows 0.1 %: batch 1 (the cold model, theta_hat 33x the plant's)
-    gets a few corrections at its end, so the later batches run a slightly different
-    path (measured: <= +0.02 %)."""
+    itself, no false correction reaches batches 1-6, batch 7 is caught. (Batches after
+    the step run on another history, so the sweep in scripts/compare_learning.py reports
+    them separately.)"""
     runs = {tag: run_offline(load_config(None, [*FAST, 'learner.method=m1_ls', 'batches=7',
                                                 'plant.noise_std=0.3', *sets]), tmp_path / tag)
             for tag, sets in (('off', []), ('on', ON))}
@@ -234,8 +234,8 @@ def test_noise_0_3_stays_stable_and_no_batch_ends_worse(tmp_path):
     on = [e['error_norm'] for e in runs['on']]
     assert all(math.isfinite(v) for v in on)
     assert sum(e['fallback_count'] for e in runs['on']) == 0
-    for b, (a, c) in enumerate(zip(off, on), 1):
-        assert c <= 1.001 * a, (b, off, on)
+    assert [e['controller']['adaptation']['applied'] for e in runs['on']][:6] == [0] * 6
+    assert all(c <= a for a, c in zip(off, on)), (off, on)
     assert on[6] < 0.6 * off[6]
 
 

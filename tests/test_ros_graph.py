@@ -24,6 +24,7 @@ from mlmpc_core.campaign import run_offline  # noqa: E402
 from mlmpc_core.config import load_config  # noqa: E402
 from mlmpc_core.controllers import make_learner  # noqa: E402
 from mlmpc_core.summary import load_campaign  # noqa: E402
+from support.faults import pid_alive  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
@@ -357,18 +358,6 @@ def _wait_for_logs(out: Path, n: int, proc, timeout=120):
     assert len(list(out.glob('batch_*.mcap'))) >= n
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    # a zombie still answers kill(0): look at its state
-    try:
-        return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
-    except FileNotFoundError:
-        return False
-
-
 def _end_launcher(proc: subprocess.Popen, out: Path) -> None:
     """If a test failed with its launcher still up, end the launcher and then its nodes
     by their PIDs, so no node of this run outlives it."""
@@ -378,7 +367,7 @@ def _end_launcher(proc: subprocess.Popen, out: Path) -> None:
     pids_file = out / 'logs' / 'pids.json'
     if pids_file.exists():
         for pid in json.loads(pids_file.read_text()).values():
-            if _pid_alive(pid):
+            if pid_alive(pid):
                 os.kill(pid, signal.SIGKILL)
 
 
@@ -400,7 +389,7 @@ def test_ctrl_c_stops_every_node_and_keeps_finished_logs(tmp_path):
     assert proc.returncode != 0
     assert 'interrupted' in output
     assert set(pids) == {'plant', 'mpc', 'learner'}
-    assert not [n for n, pid in pids.items() if _pid_alive(pid)]
+    assert not [n for n, pid in pids.items() if pid_alive(pid)]
     _assert_readable(tmp_path)
 
 
@@ -415,5 +404,5 @@ def test_node_crash_ends_the_campaign_with_a_clear_message(tmp_path):
         _end_launcher(proc, tmp_path)
     assert proc.returncode != 0
     assert "node 'mpc'" in output and 'exited' in output
-    assert not [n for n, pid in pids.items() if _pid_alive(pid)]
+    assert not [n for n, pid in pids.items() if pid_alive(pid)]
     _assert_readable(tmp_path)

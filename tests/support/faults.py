@@ -1,6 +1,6 @@
 """Campaigns as real processes, for the fault tests and scripts/benchmark_restart.py.
 
-- `Campaign`: tests/support/run_graph.py (run_campaign.py plus node parameters) as a child
+- `Campaign`: scripts/run_campaign.py (node parameters through its `--param`) as a child
   process, its output in a file; `end()` ends it and then every node it started, each by
   its PID (`<out>/logs/pids.json`), also when a test failed half-way.
 - `Watcher`: an rclpy node in this process, on its own context and executor thread, that
@@ -13,6 +13,7 @@ import hashlib
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-RUN_GRAPH = ROOT / 'tests' / 'support' / 'run_graph.py'
+RUN_CAMPAIGN = ROOT / 'scripts' / 'run_campaign.py'
 STRAY_PEER = ROOT / 'tests' / 'support' / 'stray_peer.py'
 K = 40  # samples per batch of the short campaigns (8 min of 0.2 min)
 SHORT = ('plant.batch_minutes=8.0', 'output.figures=false')
@@ -38,6 +39,24 @@ def pid_alive(pid: int) -> bool:
         return Path(f'/proc/{pid}/stat').read_text().split()[2] != 'Z'
     except (FileNotFoundError, IndexError):
         return False
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 nobody listens on now."""
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def stop_by_pid(proc: subprocess.Popen) -> None:
+    """SIGINT a child, SIGKILL it if it is still there 20 s later."""
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
 
 
 def sha256(path: Path) -> str:
@@ -71,9 +90,13 @@ class Campaign:
     """One run of the launcher on `out` (fresh, or `--resume`)."""
 
     def __init__(self, out: Path, *options: str, batches: int | None = 3,
-                 params: dict | None = None, sets=(), log_name: str | None = None):
+                 params: dict | None = None, sets=(), log_name: str | None = None,
+                 preexec_fn=None):
+        """batches None: no --set at all (a --resume with the folder's config);
+        preexec_fn: run in the launcher's process before it starts (its nodes inherit
+        what it sets, e.g. a file size limit)."""
         self.out = Path(out)
-        argv = [sys.executable, str(RUN_GRAPH), '--out', str(self.out), *options]
+        argv = [sys.executable, str(RUN_CAMPAIGN), '--out', str(self.out), *options]
         if batches is not None:
             for s in (f'batches={batches}', *SHORT, *sets):
                 argv += ['--set', s]
@@ -88,7 +111,8 @@ class Campaign:
         self.log_path = self.out.parent / (log_name or f'{self.out.name}.launcher{n}.log')
         self._log = open(self.log_path, 'wb')
         self.started = time.monotonic()
-        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT)
+        self.proc = subprocess.Popen(argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                     preexec_fn=preexec_fn)
         self.node_pids: set[int] = set()  # every node PID seen, for the clean-up
 
     @property

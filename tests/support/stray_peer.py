@@ -2,7 +2,7 @@
 """A foreign node for the fault tests: it sends the graph stray messages and calls, in its
 own OS process, without the campaign key.
 
-    stray_peer.py --out DIR --report FILE [--samples 40] [--at-sample 10]
+    stray_peer.py --out DIR --report FILE [--samples 40] [--at-sample 5]
 
 It reads the campaign id from DIR/campaign.json (a foreign node on the domain can learn it:
 every message carries it) and listens to the graph, keeping copies of the authentic
@@ -67,6 +67,7 @@ class StrayPeer(Node):
         self.sent: list[dict] = []
         self.calls: list[tuple[dict, object]] = []  # (record, future)
         self.done = {'gap': False, 'mid': False}
+        self.struck_wall: dict = {}  # strike -> time.time() it began
         self.error = ''
         self.pub_meas = self.create_publisher(Measurement, names.MEASUREMENT, qos.SAMPLE)
         self.pub_input = self.create_publisher(ControlInput, names.CONTROL_INPUT, qos.SAMPLE)
@@ -171,6 +172,7 @@ class StrayPeer(Node):
         """Between batch `past` and the next: starts for the next batch before the learner
         asks for it, forged samples of its first sample, a forged model."""
         self.done['gap'] = True
+        self.struck_wall['gap'] = time.time()
         why = self._ready()
         if why:
             self.error = f'gap: not wired: {why}'
@@ -206,6 +208,7 @@ class StrayPeer(Node):
     def strike_mid(self, heard: Measurement) -> None:
         """Mid-batch `burst`, as its sample `at_sample` is heard."""
         self.done['mid'] = True
+        self.struck_wall['mid'] = time.time()
         why = self._ready()
         if why:
             self.error = f'mid: not wired: {why}'
@@ -311,7 +314,8 @@ class StrayPeer(Node):
             rec['answer'] = None if res is None else {'accepted': bool(res.accepted),
                                                       'reason': res.reason}
         return {'campaign': self.cid, 'error': self.error, 'done': self.done,
-                'past': self.past, 'burst': self.burst, 'sent': self.sent,
+                'past': self.past, 'burst': self.burst, 'struck_wall': self.struck_wall,
+                'sent': self.sent,
                 'captured': {'measurements': len(self.meas), 'inputs': len(self.inputs),
                              'models': sorted(self.models)}}
 
@@ -322,7 +326,7 @@ def main() -> int:
     ap.add_argument('--out', required=True, help="the campaign's run folder")
     ap.add_argument('--report', required=True, help='where to write the JSON report')
     ap.add_argument('--samples', type=int, default=40, help='K, samples per batch')
-    ap.add_argument('--at-sample', type=int, default=10)
+    ap.add_argument('--at-sample', type=int, default=5)
     ap.add_argument('--timeout', type=float, default=120.0)
     args = ap.parse_args()
     campaign = Path(args.out) / 'campaign.json'

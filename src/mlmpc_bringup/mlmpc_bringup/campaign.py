@@ -74,6 +74,8 @@ def node_argv(name: str, config_file: Path, out_dir: Path, params: dict,
             '-p', f'config_file:={config_file}']
     if name == 'learner':
         argv += ['-p', f'out_dir:={out_dir}']
+        if campaign is not None:  # this launcher reports restarts on /campaign/events
+            argv += ['-p', 'launcher_events:=true']
     if campaign is not None:
         argv += ['-p', f'campaign_id:={_yaml_str(campaign.campaign_id)}',
                  '-p', f'auth_key_file:={_yaml_str(campaign.key_file)}']

@@ -232,7 +232,16 @@ def load_campaign_identity(out_dir, key_file=None) -> Campaign | None:
 
 
 def prepare(plan: RunPlan, key_file=None) -> Campaign:
-    """Make the folder ready for `plan`: the only step that changes it (not 'complete')."""
+    """Make the folder ready for `plan`: the only step that changes it (not 'complete').
+    A folder that cannot be written is a RunFolderError naming it."""
+    try:
+        return _prepare(plan, key_file)
+    except OSError as exc:
+        raise RunFolderError(f'{plan.out_dir}: cannot write the campaign folder '
+                             f'({exc.strerror or exc})') from None
+
+
+def _prepare(plan: RunPlan, key_file=None) -> Campaign:
     if plan.mode == 'complete':
         raise ValueError('a complete campaign is not run again')
     if key_file is not None:

@@ -88,6 +88,9 @@ class MpcNode(Node):
         if self.synced or self.run is not None:
             self.destroy_timer(self.sync_timer)
             return
+        self._ask_learner()
+
+    def _ask_learner(self) -> None:
         if self.sync_call is None and self.sync_client.service_is_ready():
             self.sync_call = self.sync_client.call_async(
                 GetModel.Request(campaign=self.auth.campaign))
@@ -96,26 +99,26 @@ class MpcNode(Node):
     def on_sync(self, future) -> None:
         self.sync_call = None
         res = future.result()
-        if res is None or self.synced or self.run is not None:
+        if res is None:
             return
         if not res.ok:  # the campaign has not started: batch 1 comes next
             self.synced = True
             return
+        run = (int(res.model.batch), int(res.model.attempt))
+        if self.run is not None and run <= self.run:
+            return  # nothing newer than what this MPC runs
         reason = self.auth.rejection(res.model) or self._content_rejection(res.model)
         if reason:
             self.drops.add('get_model', reason)
             self.get_logger().error(f'model from the learner refused: {reason}')
             return
-        model, u_prev = model_from_msg(res.model), memory_from_msg(res.model)
-        run = (int(res.model.batch), int(res.model.attempt))
         self.synced = True
+        self.pending = (model_from_msg(res.model), memory_from_msg(res.model), run)
         if res.running:  # rejoin the batch in progress at the plant's next sample
-            self.pending = (model, u_prev, run)
             self._begin(run)
             self.joined_at = -1
             self.get_logger().info(f'joined batch {run[0]} attempt {run[1]} in progress')
         else:
-            self.pending = (model, u_prev, run)
             self.expected_batch = run[0]
             self.get_logger().info(f'synchronised: batch {run[0]} attempt {run[1]} comes next')
 
@@ -145,6 +148,9 @@ class MpcNode(Node):
         response.accepted, response.reason = not reason, reason
         response.pending_batch = self.pending[2][0] if self.pending is not None else 0
         return response
+
+    def _later_run(self, batch: int, attempt: int) -> bool:
+        return self.sequence.run is None or (batch, attempt) > self.sequence.run
 
     def _begin(self, run) -> None:
         """Start the controller on `run`'s model: the accepted one, else the old one kept."""
@@ -178,9 +184,16 @@ class MpcNode(Node):
     def on_measurement(self, msg: Measurement) -> None:
         reason = self.auth.rejection(msg)
         batch, attempt, k = int(msg.batch), int(msg.attempt), int(msg.sample)
-        if not reason and self.sequence.opens_run(batch, attempt, k) \
-                and len(msg.y) == self.ny:
-            self._begin((batch, attempt))
+        if not reason and len(msg.y) == self.ny and self._later_run(batch, attempt):
+            if self.sequence.opens_run(batch, attempt, k):
+                self._begin((batch, attempt))
+            elif self.pending is not None and self.pending[2] == (batch, attempt):
+                # its sample 0 went by (this MPC was starting): join with the model pushed
+                self._begin((batch, attempt))
+                self.joined_at = -1
+            else:  # a run this MPC has no model for: ask where the campaign stands
+                self._ask_learner()
+                return
         if not reason:
             reason = self.sequence.rejection(batch, attempt, k, len(msg.y))
             if reason.startswith('no run followed'):

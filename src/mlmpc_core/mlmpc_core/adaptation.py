@@ -9,21 +9,22 @@ The plant is taken to follow the same ZOH LPV step with theta_k = theta_hat_k + 
     bd_k = (1 - a_k) / theta_k,  b_k = theta_k (reactor, Eq. 16) or b_hat_k (RBD, Eq. 26),
     delta_{k+1} = delta_k + v_k,   y_k = x_k + n_k,
 
-and an extended Kalman filter on the state (x, delta) runs once per sample, after the
-plant has applied u_{k-1} and y_k has been measured. It is recursive least squares on the
-ZOH model whose regressor is the state's sensitivity to theta, so the measurement noise
-enters as noise on the level, not on a differenced derivative: an output-error estimate,
-orders of magnitude less noisy than least squares on (y_{k+1} - y_k) / dt at 0.1 degC.
-w (adaptation.model_std) stands for what the model gets wrong besides theta (d_hat from
-the previous batch), n (adaptation.meas_std) for the sensor, v (adaptation.theta_walk)
-lets delta follow a slow drift; at batch start delta = 0 with std adaptation.theta_std0,
-since the learner's model is the best guess there.
+and an extended Kalman filter on (x, delta) runs once per sample, after the plant has
+applied u_{k-1} and y_k has been measured: recursive least squares on the ZOH model with
+the state's sensitivity to theta as regressor, so the sensor noise enters on the level
+(output error), not on a differenced derivative. w (model_std) stands for what the model
+gets wrong besides theta (d_hat from the previous batch), n (meas_std, raised to what the
+batch's own second differences show) for the sensor, v (theta_walk) for a slow drift; at
+batch start delta = 0 with std theta_std0: the learner's model is the best guess there.
 
-Bounded and checked like a model update: theta_hat + delta is clipped to the learner's
-[theta_min, theta_max], and the correction reaches the QP only if the trajectory is
-finite and passes the same bounds; otherwise the MPC keeps the trajectory it has.
-The correction is applied when it has moved by more than adaptation.apply_tol (1/min) since
-it was last applied: each application changes the QP's Hessian (an OSQP refactorisation).
+Bounded and checked like a model update. delta stays within max_rel of the model's mean
+theta_hat, theta_hat + delta within the learner's [theta_min, theta_max], and the MPC
+uses it only while the data show it (`correction`): significant, pinned down by the data,
+larger than the dead band, with innovations as large as predicted, and never held at its
+bound for a window (then more than theta is wrong: the learner's model is kept). Between
+those checks the correction is 0 and the QP is the one of the learner's model. A change
+of the correction reaches the QP when it exceeds apply_tol: each one changes the QP's
+Hessian (an OSQP refactorisation, docs/LEARNING.md).
 """
 from __future__ import annotations
 

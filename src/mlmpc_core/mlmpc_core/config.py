@@ -13,7 +13,8 @@ from pathlib import Path
 import yaml
 
 METHODS = ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc')
-ADAPTIVE_METHODS = ('m1', 'm1_ls', 'm2', 'none')  # those mpc.online_adaptation works with
+# the methods whose controller is MlMpc on a learned (or kept) theta_hat
+ADAPTIVE_METHODS = ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'none')
 
 DEFAULTS: dict = {
     'batches': 10,
@@ -71,7 +72,7 @@ DEFAULTS: dict = {
             # applied only if beyond z_apply posterior std and dead_rel times mean theta_hat,
             # while the model explains the data (mean innovation^2 / its variance over
             # ~window samples below nis_max), and never once held at its bound for a window
-            'z_apply': 3.0, 'dead_rel': 0.1, 'nis_max': 3.0, 'window': 25,
+            'z_apply': 3.0, 'dead_rel': 0.25, 'nis_max': 3.0, 'window': 25,
             'persist': 1,  # samples in a row the data must show it before it is applied
             'apply_tol': 1.0e-3,  # 1/min, change that is passed on to the QP
         },
@@ -311,8 +312,7 @@ def validate(cfg: dict) -> None:
     for key in ('theta_walk', 'apply_tol', 'z_apply', 'dead_rel'):
         _number(cfg, f'mpc.adaptation.{key}', nonneg=True)
     if m['online_adaptation'] and cfg['learner']['method'] not in ADAPTIVE_METHODS:
-        # m3 / ilmpc fit d_hat to their own theta_hat trajectory: a theta-only correction
-        # breaks that pair (docs/LEARNING.md); ilc / nmpc have no theta_hat in the loop
+        # ilc applies a feed-forward, nmpc the plant's own model: no theta_hat to correct
         raise ConfigError("config key 'mpc.online_adaptation' works with learner.method "
                           f"{', '.join(ADAPTIVE_METHODS)}, got {cfg['learner']['method']!r}")
 

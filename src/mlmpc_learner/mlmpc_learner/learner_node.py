@@ -88,6 +88,9 @@ class LearnerNode(Node):
             declare(self, name, float(getattr(defaults, field)), description)
         declare(self, 'max_attempts', defaults.max_attempts,
                 'runs of one batch before the campaign gives up')
+        declare(self, 'launcher_events', False, 'a launcher supervises the nodes: wait for '
+                f'its {names.SUPERVISOR_EVENT} before the first batch, so restarts it reported '
+                'before this learner started are in the record', read_only=True)
         declare(self, 'supervise', True, 'true: run the campaign (push models, start batches); '
                 'false: passive, record and re-estimate what the graph (a replay) says',
                 read_only=True)
@@ -115,6 +118,8 @@ class LearnerNode(Node):
         self.faults: list[dict] = []  # of the batch in progress
         self.report: dict = {}
         self.last_stamp = None  # sim time of the run's last sample
+        self.run_started_wall = 0.0
+        self.calls: dict = {}  # the last service call of each kind (push, start)
         self.batch = 0
         self.counts = {'measurements': 0, 'inputs': 0}
         self.end_seen_at = None
@@ -303,7 +308,9 @@ class LearnerNode(Node):
                 and self.count_publishers(names.MEASUREMENT) >= 1
                 and self.count_subscribers(names.MEASUREMENT) >= 2
                 and self.count_publishers(names.CONTROL_INPUT) >= 1
-                and self.count_subscribers(names.CONTROL_INPUT) >= 2)
+                and self.count_subscribers(names.CONTROL_INPUT) >= 2
+                and (not self.get_parameter('launcher_events').value
+                     or self.count_publishers(names.SUPERVISOR_EVENT) >= 1))
 
     def _signed_model(self, run, model, u_prev) -> ModelUpdate:
         msg = model_to_msg(model.copy(batch=run[0]), self.method, run[1], u_prev)
@@ -321,7 +328,10 @@ class LearnerNode(Node):
             self._do(self.sup.model_answer(False, 'no answer: the MPC service is not up',
                                            time.monotonic()))
             return
-        future = self.update_client.call_async(UpdateModel.Request(model=msg))
+        self.update_client = self._fresh_client(self.update_client, UpdateModel,
+                                                names.UPDATE_MODEL, self.calls.get('push'))
+        future = self.calls['push'] = self.update_client.call_async(
+            UpdateModel.Request(model=msg))
         future.add_done_callback(lambda f: self._on_model_answer(run, f))
 
     def _on_model_answer(self, run, future) -> None:
@@ -354,6 +364,7 @@ class LearnerNode(Node):
 
     def _act_start(self, a) -> None:
         run = (a.batch, a.attempt)
+        self.run_started_wall = time.time()
         self.measurements.follow(run)
         self.proposals.follow(run)
         self.report = {}
@@ -364,8 +375,19 @@ class LearnerNode(Node):
             return
         req = self.auth.sign(StartBatch.Request(batch=a.batch, attempt=a.attempt,
                                                 scenario_json=''))
-        future = self.start_client.call_async(req)
+        self.start_client = self._fresh_client(self.start_client, StartBatch,
+                                               names.START_BATCH, self.calls.get('start'))
+        future = self.calls['start'] = self.start_client.call_async(req)
         future.add_done_callback(lambda f: self._on_started(run, f))
+
+    def _fresh_client(self, client, srv_type, name: str, last_call):
+        """The client again, or a new one if its last call was never answered: a client
+        whose first requests crossed discovery can stay deaf to the answers."""
+        if last_call is None or last_call.done():
+            return client
+        self.get_logger().warn(f'no answer on {name}: calling through a new client')
+        self.destroy_client(client)
+        return self.create_client(srv_type, name)
 
     def _on_started(self, run, future) -> None:
         if self.sup.run != run or self.sup.phase != Phase.STARTING:
@@ -451,9 +473,13 @@ class LearnerNode(Node):
         if dropped:
             faults.append({'kind': 'dropped_messages', 'total': sum(
                 sum(c.values()) for c in dropped.values()), 'by_node': dropped})
+        # degraded: the run learned from was itself hit (a restart before it began, which
+        # aborted an earlier attempt or came between batches, is in the faults only)
         degraded = bool(held or late or self.report.get('joined_at') is not None
-                        or any(f['kind'] in ('node_restart', 'missing_end')
-                               for f in self.faults))
+                        or any(f['kind'] == 'missing_end' or (
+                            f['kind'] == 'node_restart'
+                            and f.get('restarted_at_wall', 0) >= self.run_started_wall)
+                            for f in self.faults))
         extra = {'loop_latency_ms': end.get('loop_latency_ms'),
                  'missed_samples': end.get('missed_samples', 0),
                  'rejected_inputs': end.get('rejected_inputs', 0),

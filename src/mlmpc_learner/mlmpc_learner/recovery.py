@@ -88,7 +88,10 @@ def recover(out_dir, cfg: dict) -> Standing:
                                           'faults': [{'kind': 'entry_rebuilt_from_log'}]})
             notes.append(f'batch {batch}: summary entry rebuilt from its log')
         batch += 1
-    for tmp in sorted(out_dir.glob('batch_*.mcap.tmp')):
+    # only a batch's log in progress: an attempt set aside with nothing to salvage keeps
+    # its bytes as batch_NNN.attemptA.incomplete.mcap.tmp and must stay where it is
+    for tmp in sorted(p for p in out_dir.glob('batch_*.mcap.tmp')
+                      if re.fullmatch(r'batch_\d+\.mcap\.tmp', p.name)):
         cut = int(re.match(r'batch_(\d+)', tmp.name).group(1))
         dest = shelve_attempt(tmp, out_dir, cut)
         notes.append(f'{tmp.name}: unfinished log set aside as {dest.name}')
