@@ -177,12 +177,19 @@ def part_claims(r: Runner) -> list[str]:
     runs = {m: res[f'claims_{m}_on']['error_norm'] for m in ('m1', 'm2', 'm3', 'ilmpc',
                                                               'ilmpc_const')}
     runs['nmpc'] = res['claims_nmpc']['error_norm']
-    checks = [('second batch <= 10 % of the first', tr.test_second_batch_at_most_10_percent_of_the_first, ('m1', 'm2')),
-              ('recovers from the theta change within two batches', tr.test_recovers_from_the_theta_change_within_two_batches, ('m1', 'm2')),
-              ('Method 3 decreases over batches 1-6', tr.test_method3_decreases_over_batches_1_to_6, (None,)),
-              ('IL-MPC needs at least twice as many batches', tr.test_ilmpc_needs_at_least_twice_as_many_batches, (None,)),
-              ('converged Method 1 close to the exact-model bound', tr.test_converged_method1_close_to_the_exact_model_bound, (None,)),
-              ('every learning method beats no learning', tr.test_every_learning_method_beats_no_learning, (None,))]
+    both, one = ('m1', 'm2'), (None,)
+    checks = [
+        ('second batch <= 10 % of the first',
+         tr.test_second_batch_at_most_10_percent_of_the_first, both),
+        ('recovers from the theta change within two batches',
+         tr.test_recovers_from_the_theta_change_within_two_batches, both),
+        ('Method 3 decreases over batches 1-6', tr.test_method3_decreases_over_batches_1_to_6, one),
+        ('IL-MPC needs at least twice as many batches',
+         tr.test_ilmpc_needs_at_least_twice_as_many_batches, one),
+        ('converged Method 1 close to the exact-model bound',
+         tr.test_converged_method1_close_to_the_exact_model_bound, one),
+        ('every learning method beats no learning',
+         tr.test_every_learning_method_beats_no_learning, one)]
     rows = ['| claim (tests/test_reproduction.py) | method | with the adaptation on |',
             '|---|---|---|']
     for text, fn, methods in checks:

@@ -117,7 +117,12 @@ def main(argv=None) -> int:
             print(f'error: {out}: cannot write the campaign folder ({exc.strerror or exc})',
                   file=sys.stderr)
             return 2
-        entries = run_offline(cfg, out, progress=print_progress)
+        from mlmpc_core.warm_start import WarmStartError
+        try:
+            entries = run_offline(cfg, out, progress=print_progress)
+        except WarmStartError as exc:  # refused before any batch ran
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
     else:
         try:
             from mlmpc_bringup.campaign import CampaignFailed, Interrupted, run_ros

@@ -83,7 +83,8 @@ def fit_rejection(src_cfg: dict, cfg: dict) -> str:
     """Why a source of config src_cfg cannot start a unit of config cfg, or ''."""
     a, b = src_cfg['plant'], cfg['plant']
     if a['kind'] != b['kind']:
-        return f"the source is another case study (plant.kind {a['kind']!r}, this unit {b['kind']!r})"
+        return (f"the source is another case study (plant.kind {a['kind']!r}, "
+                f"this unit {b['kind']!r})")
     if n_samples(src_cfg) != n_samples(cfg):
         return (f'the source has {n_samples(src_cfg)} samples per batch, '
                 f'this unit {n_samples(cfg)}')
