@@ -1,4 +1,4 @@
-"""Fault injection with real node processes and real signals (issue 9, "How it is checked").
+"""Fault injection with real node processes and real signals.
 
 Each test runs short lockstep campaigns (8 min = 40 samples per batch) through the real
 launcher (scripts/run_campaign.py, node parameters by its --param), and hits one
