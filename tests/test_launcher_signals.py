@@ -25,7 +25,7 @@ from rclpy.node import Node  # noqa: E402
 
 from mlmpc_core.campaign import run_offline  # noqa: E402
 from mlmpc_core.config import load_config  # noqa: E402
-from support.faults import pid_alive  # noqa: E402
+from support.faults import kill_alive, pid_alive  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
@@ -87,9 +87,7 @@ class Launcher:
             self.proc.kill()
             self.proc.wait(10)
         self.pids()
-        for pid in self.node_pids:
-            if pid_alive(pid):
-                os.kill(pid, signal.SIGKILL)
+        kill_alive(self.node_pids)
 
 
 def _alive_after(pids, seconds: float, since: float) -> list[int]:

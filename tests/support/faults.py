@@ -41,6 +41,13 @@ def pid_alive(pid: int) -> bool:
         return False
 
 
+def kill_alive(pids) -> None:
+    """SIGKILL each of these PIDs that is still alive (a node a failed test left)."""
+    for pid in pids:
+        if pid_alive(pid):
+            os.kill(pid, signal.SIGKILL)
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 nobody listens on now."""
     with socket.socket() as s:
@@ -163,9 +170,7 @@ class Campaign:
                 self.proc.kill()
                 self.proc.wait(10)
         self.pids()
-        for pid in self.node_pids:
-            if pid_alive(pid):
-                os.kill(pid, signal.SIGKILL)
+        kill_alive(self.node_pids)
         self._log.close()
 
 

@@ -36,14 +36,13 @@ from mlmpc_core.config import n_samples
 from mlmpc_core.controllers import make_learner
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.sequence import Drops, MeasurementSequence, ProposalSet, merge_counts
-from mlmpc_core.summary import control_stats
 from mlmpc_core.supervision import BatchSupervisor, Phase, Timeouts
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
 from mlmpc_learner.bag import BatchLogError, BatchLogWriter, read_batch_log
 from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_log, \
     write_estimates
-from mlmpc_learner.recovery import attempt_log_path, attempts_recorded, batch_log_path, \
+from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
     recover
 from mlmpc_learner.warm_start import batch1_candidate
 from mlmpc_ros import names, qos
@@ -113,6 +112,7 @@ class LearnerNode(Node):
         self.u_init = float(self.cfg['mpc']['u_init'])
         self.estimator = make_learner(self.cfg)
         self.writer: BatchLogWriter | None = None
+        self.writer_run = None  # (batch, attempt) the open log is of
         self.drops = Drops()
         self.failures: list[dict] = []
         self.faults: list[dict] = []  # of the batch in progress
@@ -277,9 +277,8 @@ class LearnerNode(Node):
 
     def _open_log(self, run) -> None:
         """The log of `run`: batch_NNN.mcap once finished (.tmp while it is written)."""
-        if self.writer is not None and self.writer.batch == run[0] and \
-                getattr(self, 'writer_run', None) == run:
-            return
+        if self.writer is not None and self.writer_run == run:
+            return  # the same run's push sent again
         self.writer = BatchLogWriter(batch_log_path(self.out_dir, run[0]), batch=run[0],
                                      custom_data={'attempt': run[1]})
         self.writer_run = run
@@ -405,8 +404,7 @@ class LearnerNode(Node):
         self.get_logger().error(f'batch {a.batch} attempt {a.attempt} aborted: {a.reason}')
         tmp = self.writer.close_incomplete(a.reason)
         self.writer = None
-        dest = attempt_log_path(self.out_dir, a.batch,
-                                len(attempts_recorded(self.out_dir, a.batch)) + 1)
+        dest = next_attempt_path(self.out_dir, a.batch)
         tmp.replace(dest)
         self.faults.append({'kind': 'aborted_attempt', 'attempt': a.attempt,
                             'reason': a.reason, 'log': dest.name,
@@ -458,15 +456,15 @@ class LearnerNode(Node):
     def _record(self, run, data, results, end, path) -> dict:
         """The summary entry of the run: the batch as the plant ran it, and every fault."""
         truth = end.pop('truth', None)
-        applied = [r for r in results if r.status not in ('held', 'rejected')]
         held, late = end.get('held_samples', []), end.get('late_inputs', [])
         faults = list(self.faults)
         if held:
             faults.append({'kind': 'held_samples', 'count': len(held), 'samples': held})
         if late:
             faults.append({'kind': 'late_inputs', 'count': len(late), 'samples': late})
-        if self.report.get('joined_at') is not None:
-            faults.append({'kind': 'mpc_joined', 'sample': self.report['joined_at']})
+        joined = self.report.get('joined_at')
+        if joined is not None:
+            faults.append({'kind': 'mpc_joined', 'sample': joined})
         dropped = {node: counts for node, counts in (
             ('plant', end.get('dropped')), ('mpc', self.report.get('dropped')),
             ('learner', self.drops.take())) if counts}
@@ -475,7 +473,7 @@ class LearnerNode(Node):
                 sum(c.values()) for c in dropped.values()), 'by_node': dropped})
         # degraded: the run learned from was itself hit (a restart before it began, which
         # aborted an earlier attempt or came between batches, is in the faults only)
-        degraded = bool(held or late or self.report.get('joined_at') is not None
+        degraded = bool(held or late or joined is not None
                         or any(f['kind'] == 'missing_end' or (
                             f['kind'] == 'node_restart'
                             and f.get('restarted_at_wall', 0) >= self.run_started_wall)
@@ -486,10 +484,9 @@ class LearnerNode(Node):
                  # the model this batch ran on: the new one, or the old one kept (and why)
                  'model_update': f'kept: {self.kept_reason}' if self.kept_reason else 'accepted',
                  'log': path.name, 'attempt': run[1], 'faults': faults, 'degraded': degraded,
-                 'dropped': merge_counts(*dropped.values()),
-                 # over the inputs the plant applied (the QP's own solutions)
-                 **control_stats(applied),
-                 'fallback_count': sum(bool(r.fallback) for r in results)}
+                 'dropped': merge_counts(*dropped.values())}
+        # qp_solve_us and fallback_count come from `results` (batch_entry): the held
+        # samples' results have no solve time and count as fallbacks
         entry = self.recorder.record(data, self.run_model[0], results, truth, extra=extra)
         self.faults = []
         self.recorded_at = time.time()

@@ -34,6 +34,11 @@ def attempts_recorded(out_dir, batch: int) -> list[Path]:
     return sorted(p for p in Path(out_dir).iterdir() if pattern.fullmatch(p.name))
 
 
+def next_attempt_path(out_dir, batch: int) -> Path:
+    """Where the next attempt of `batch` to be set aside goes."""
+    return attempt_log_path(out_dir, batch, len(attempts_recorded(out_dir, batch)) + 1)
+
+
 def shelve_attempt(tmp_path, out_dir, batch: int) -> Path:
     """Set a run's unfinished log aside as the batch's next aborted attempt.
 
@@ -41,7 +46,7 @@ def shelve_attempt(tmp_path, out_dir, batch: int) -> Path:
     kill is salvaged (its complete chunks); one with nothing to salvage keeps its bytes
     under the attempt's name + '.tmp'."""
     tmp_path = Path(tmp_path)
-    dest = attempt_log_path(out_dir, batch, len(attempts_recorded(out_dir, batch)) + 1)
+    dest = next_attempt_path(out_dir, batch)
     try:
         read_batch_log(tmp_path)
     except BatchLogError:

@@ -91,6 +91,7 @@ class PlantNode(Node):
                            f'{list(self.u_bounds)}'),
         }
         self.running = False
+        self.lockstep = True  # set from timing_mode at each batch start
         enforce(self, checks)
 
         self.plant = make_plant(self.cfg)
@@ -115,12 +116,17 @@ class PlantNode(Node):
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         self.diagnostics = DiagnosticsPublisher(self, 'plant', lambda: {  # /diagnostics, 1 Hz
             'batch': self.batch, 'attempt': self.attempt, 'sample': self.k,
-            'running': self.running, 'missed_samples': len(self.held) - self.rejected_inputs,
+            'running': self.running, 'missed_samples': self.missed,
             'held_inputs': len(self.held), 'rejected_inputs': self.rejected_inputs,
             'late_inputs': len(self.late), 'dropped': self.drops.total()})
         self.get_logger().info(
             f'plant {self.cfg["plant"]["kind"]}: {self.K} samples of {self.plant.dt} min, '
             f'timing {self.get_parameter("timing_mode").value}')
+
+    @property
+    def missed(self) -> int:
+        """Intervals of the batch that got the safe input because no input came in time."""
+        return len(self.held) - self.rejected_inputs
 
     def _reset_counts(self) -> None:
         """Counts of one batch; what comes between batches goes to the next one's END."""
@@ -173,7 +179,8 @@ class PlantNode(Node):
         self._event(BatchEvent.START, json.dumps({  # RBD: theta is only known at the end
             'scenario': scenario, 'theta': theta if np.isfinite(theta) else None}))
         self._publish(m0, None, Measurement.INPUT_NONE)
-        if self.get_parameter('timing_mode').value == 'realtime':
+        self.lockstep = self.get_parameter('timing_mode').value == 'lockstep'
+        if not self.lockstep:
             period = self.sample_seconds / self.get_parameter('rate_factor').value
             self.timer = self.create_timer(period, self.on_realtime_tick, clock=self.wall)
         else:  # fires only when an input is late: reset at every measurement
@@ -215,7 +222,7 @@ class PlantNode(Node):
         m = self.plant.step(u)
         self.k = m.k
         self.u_fresh = None
-        if self.timer is not None and self.get_parameter('timing_mode').value == 'lockstep':
+        if self.timer is not None and self.lockstep:
             self.timer.reset()
         self._publish(m, u, input_status)
         if self.k >= self.K:
@@ -227,7 +234,7 @@ class PlantNode(Node):
             self.destroy_timer(self.timer)
             self.timer = None
         truth = self.plant.truth(self.batch)
-        missed = len(self.held) - self.rejected_inputs
+        missed = self.missed
         detail = {'loop_latency_ms': latency_stats(self.latencies_ms),
                   'loop_latency_samples_ms': self.latencies_ms,
                   'missed_samples': missed, 'rejected_inputs': self.rejected_inputs,
@@ -268,7 +275,7 @@ class PlantNode(Node):
                                    'rejected (shape or non-finite); applying the safe input')
             u, status = self._safe_input(), Measurement.INPUT_REJECTED
         self.latencies_ms.append((time.perf_counter() - self.published_at) * 1e3)
-        if self.get_parameter('timing_mode').value == 'lockstep':
+        if self.lockstep:
             self._advance(u, status)
         else:
             self.u_fresh = (u, status)
@@ -294,7 +301,7 @@ class PlantNode(Node):
         response.node = self.get_fully_qualified_name()
         response.state = 'running' if self.running else 'idle'
         response.batch, response.sample = self.batch, self.k
-        response.missed_samples = len(self.held) - self.rejected_inputs
+        response.missed_samples = self.missed
         response.rejected_measurements = 0
         response.detail_json = json.dumps({'attempt': self.attempt,
                                            'rejected_inputs': self.rejected_inputs,

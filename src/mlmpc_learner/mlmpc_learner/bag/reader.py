@@ -93,11 +93,16 @@ def read_batch_log(path) -> dict:
                     raise BatchLogError(f'{path}: channel {channel.topic} has no schema')
                 topics[channel.topic] = {'type': schema.name, 'messages': []}
             count = 0
+            # File order, then sorted by each message's own log time: that is inside the
+            # CRC-checked chunk, while the message indexes mcap's time order uses are not,
+            # so a damaged index cannot reorder what is read
             for _, channel, message, decoded in reader.iter_decoded_messages(
-                    log_time_order=True):
+                    log_time_order=False):
                 topics[channel.topic]['messages'].append(
                     (message.log_time, message.publish_time, decoded))
                 count += 1
+            for info in topics.values():
+                info['messages'].sort(key=lambda m: m[0])
     except BatchLogError:
         raise
     except Exception as exc:   # mcap/decoder errors vary by damage: report them as one type
