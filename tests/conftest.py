@@ -39,7 +39,7 @@ def pytest_unconfigure(config):
 SERIAL_GRAPH_FILES = {
     'test_ros_foundation.py', 'test_ros_graph.py', 'test_faults.py', 'test_launcher.py',
     'test_launcher_signals.py', 'test_lifecycle.py', 'test_diagnostics.py', 'test_hmi.py',
-    'test_log_tools.py', 'test_deployment.py',
+    'test_log_tools.py', 'test_deployment.py', 'test_fleet.py',
 }
 
 

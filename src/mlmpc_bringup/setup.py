@@ -21,7 +21,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
-            
+            'unit_container = mlmpc_bringup.container:main',
         ],
     },
 )

@@ -1,4 +1,6 @@
-"""Run a campaign through the node graph: plant, MPC and learner as three OS processes.
+"""Run a campaign through the node graph: plant, MPC and learner as three OS processes;
+or a fleet of units, each with its own three nodes in its namespace, hosted in unit
+containers (layout.py, container.py).
 
 The launcher is a small rclpy node of its own: it listens to /learner/events for progress
 and the end of the campaign, and publishes on /campaign/events when it restarts a node;
@@ -17,7 +19,9 @@ import json
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from datetime import datetime, timezone
+from functools import partial
 from pathlib import Path
 
 import rclpy
@@ -33,6 +37,7 @@ from mlmpc_ros.auth import CampaignAuth
 
 from .hmi import NAME as HMI, HmiChild
 from .hosts import HostsError
+from .layout import GraphProcess, layout
 from .lifecycle import LifecycleManager, TransitionFailed
 from .nodes import GRAPH, executable
 from .placement import Placement
@@ -76,30 +81,120 @@ def _yaml_str(value) -> str:
     return "'" + str(value).replace("'", "''") + "'"
 
 
-def node_argv(name: str, config_file: Path, out_dir: Path, params: dict,
-              campaign: Campaign | None = None, managed: bool = False) -> list[str]:
-    """managed: a lifecycle manager (the launcher) drives the node's transitions;
-    otherwise it configures and activates itself (`autostart`)."""
-    package, exe = GRAPH[name]
-    argv = [executable(package, exe), '--ros-args',
-            '--params-file', str(Path(get_package_share_directory(package)) / 'config'
+def node_ros_args(name: str, config_file: Path, out_dir: Path, params: dict,
+                  campaign: Campaign | None = None, managed: bool = False) -> list[str]:
+    """The arguments of node `name` after --ros-args. managed: a lifecycle manager (the
+    launcher) drives the node's transitions; otherwise it configures and activates
+    itself (`autostart`)."""
+    package, _exe = GRAPH[name]
+    args = ['--params-file', str(Path(get_package_share_directory(package)) / 'config'
                                  / f'{name}.yaml'),
             '-p', f'config_file:={config_file}',
             '-p', f'autostart:={str(not managed).lower()}']
     if name == 'learner':
-        argv += ['-p', f'out_dir:={out_dir}']
+        args += ['-p', f'out_dir:={out_dir}']
         if campaign is not None:  # this launcher reports restarts on /campaign/events
-            argv += ['-p', 'launcher_events:=true']
+            args += ['-p', 'launcher_events:=true']
     if campaign is not None:
-        argv += ['-p', f'campaign_id:={_yaml_str(campaign.campaign_id)}',
+        args += ['-p', f'campaign_id:={_yaml_str(campaign.campaign_id)}',
                  '-p', f'auth_key_file:={_yaml_str(campaign.key_file)}']
     for key, value in params.get(name, {}).items():
-        argv += ['-p', f'{key}:={value}']
-    return argv
+        args += ['-p', f'{key}:={value}']
+    return args
+
+
+def node_argv(name: str, config_file: Path, out_dir: Path, params: dict,
+              campaign: Campaign | None = None, managed: bool = False) -> list[str]:
+    """The command line of node `name` as a process of its own (node_ros_args)."""
+    return [executable(*GRAPH[name]), '--ros-args',
+            *node_ros_args(name, config_file, out_dir, params, campaign, managed)]
 
 
 def _wall_iso(t: float) -> str:
     return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec='milliseconds')
+
+
+@dataclass
+class GraphUnit:
+    """One batch unit the launcher runs: its name ('' : the single campaign, at the root
+    namespace; else its namespace, e.g. 'unit_01'), config, folder and identity.
+    progress(batch, n_batches, entry) is called as each of its batches is learned."""
+    name: str
+    cfg: dict
+    out_dir: Path
+    campaign: Campaign
+    resume: bool = False
+    progress: object = None
+
+    @property
+    def config_file(self) -> Path:
+        return self.out_dir / 'config.yaml'
+
+    @property
+    def label(self) -> str:
+        return self.name or 'campaign'
+
+
+class _UnitFollower:
+    """What the launcher hears from one unit: its learner's progress and end, the
+    plant's last START (for the restart records); and its channel for restart reports."""
+
+    def __init__(self, unit: GraphUnit, node: Node):
+        self.unit = unit
+        self.auth = CampaignAuth.from_files(unit.campaign.campaign_id,
+                                            str(unit.campaign.key_file))
+        self.n_batches = int(unit.cfg['batches'])
+        self.done: dict = {}
+        self.current = {'batch': 0, 'attempt': 0}
+        self.warned: set = set()
+        self.restarts: list[dict] = []
+        self.earlier = 0  # a resumed campaign's restarts.json goes on
+        restarts = self.restarts_file
+        if unit.resume and restarts.is_file():
+            self.restarts = json.loads(restarts.read_text())
+            self.earlier = len(self.restarts)
+        topic = partial(names.in_unit, unit=unit.name)
+        node.create_subscription(BatchEvent, topic(names.LEARNER_EVENT), self.on_learner_event,
+                                 qos.EVENT)
+        node.create_subscription(BatchEvent, topic(names.BATCH_EVENT), self.on_plant_event,
+                                 qos.EVENT)
+        self.supervisor = node.create_publisher(BatchEvent, topic(names.SUPERVISOR_EVENT),
+                                                qos.EVENT)
+
+    @property
+    def restarts_file(self) -> Path:
+        return self.unit.out_dir / 'logs' / 'restarts.json'
+
+    def on_learner_event(self, ev: BatchEvent) -> None:
+        detail = json.loads(ev.detail_json) if ev.detail_json else {}
+        if detail.get('out_dir') != str(self.unit.out_dir):
+            return  # another campaign's learner on this domain
+        why = self.auth.rejection(ev)
+        if why:
+            if why not in self.warned:  # say it once: a learner that does not sign never ends
+                self.warned.add(why)
+                topic = names.in_unit(names.LEARNER_EVENT, self.unit.name)
+                print(f'launcher: ignoring events on {topic} that name this folder: {why}',
+                      file=sys.stderr, flush=True)
+            return
+        if ev.event in (BatchEvent.END, BatchEvent.CAMPAIGN_DONE) and 'entry' in detail \
+                and self.unit.progress is not None:
+            self.unit.progress(ev.batch, self.n_batches, detail['entry'])
+        if ev.event == BatchEvent.CAMPAIGN_DONE:
+            self.done.update(detail)
+
+    def on_plant_event(self, ev: BatchEvent) -> None:
+        if ev.event == BatchEvent.START and not self.auth.rejection(ev):
+            self.current.update(batch=int(ev.batch), attempt=int(ev.attempt))
+
+    def batch_in_progress(self) -> dict:
+        return _batch_in_progress(self.unit.out_dir, self.current)
+
+    def report_restart(self, node: Node, record: dict) -> None:
+        """Announce a restart of this unit's node (signed) and add it to the record."""
+        self.supervisor.publish(self.auth.sign(_restart_event(node, record)))
+        self.restarts.append(record)
+        write_json(self.restarts_file, self.restarts)
 
 
 def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=None,
@@ -119,58 +214,50 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
     stdout). hmi_port: also run the operator screen there (mlmpc_bringup.hmi: respawned,
     never part of the campaign's success). deployment: the host each node runs on
     (deployment.Deployment; None: all here); this process then runs on the launcher's
-    host, so it must not have used DDS before (run it as a process of its own). Raises Interrupted on SIGINT/SIGTERM/SIGHUP,
-    after stopping every node."""
+    host, so it must not have used DDS before (run it as a process of its own). Raises
+    Interrupted on SIGINT/SIGTERM/SIGHUP, after stopping every node."""
     out_dir = Path(out_dir).resolve()
     if campaign is None:
         campaign = prepare(plan_run(out_dir, cfg))
-    notify = notify or (lambda line: print(line, flush=True))
-    config_file = out_dir / 'config.yaml'
-    logs = out_dir / 'logs'
-    n_batches = int(cfg['batches'])
-    if timeout_s is None:
-        timeout_s = 120.0 + 60.0 * n_batches
-    auth = CampaignAuth.from_files(campaign.campaign_id, str(campaign.key_file))
-    done: dict = {}
-    current = {'batch': 0, 'attempt': 0}  # the plant's last START, for the records
-    warned: set = set()
-
-    def on_learner_event(ev: BatchEvent) -> None:
-        detail = json.loads(ev.detail_json) if ev.detail_json else {}
-        if detail.get('out_dir') != str(out_dir):
-            return  # another campaign's learner on this domain
-        why = auth.rejection(ev)
-        if why:
-            if why not in warned:  # say it once: a learner that does not sign never ends
-                warned.add(why)
-                print(f'launcher: ignoring events on {names.LEARNER_EVENT} that name this '
-                      f'folder: {why}', file=sys.stderr, flush=True)
-            return
-        if ev.event in (BatchEvent.END, BatchEvent.CAMPAIGN_DONE) and 'entry' in detail \
-                and progress is not None:
-            progress(ev.batch, n_batches, detail['entry'])
-        if ev.event == BatchEvent.CAMPAIGN_DONE:
-            done.update(detail)
-
-    def on_plant_event(ev: BatchEvent) -> None:
-        if ev.event == BatchEvent.START and not auth.rejection(ev):
-            current.update(batch=int(ev.batch), attempt=int(ev.attempt))
-
     if deployment is not None and hmi_port is not None:
         raise CampaignFailed('--hmi with --deployment is not supported: the screen serves '
                              "on this host's loopback, the graph runs on other hosts",
                              exit_code=2)
+    unit = GraphUnit('', cfg, out_dir, campaign, resume, progress)
+    if timeout_s is None:
+        timeout_s = 120.0 + 60.0 * int(cfg['batches'])
+    result = run_graph([unit], out_dir / 'logs', node_params=node_params, timeout_s=timeout_s,
+                       respawn=respawn, max_restarts=max_restarts, backoff_s=backoff_s,
+                       notify=notify, hmi_port=hmi_port, deployment=deployment)
+    done = result['units']['']
+    if 'error' in done:
+        raise CampaignFailed(f'learner stopped the campaign: {done["error"]}')
+    doc = load_campaign(out_dir)
+    doc.update(wall_s=result['wall_s'], exit_codes=result['exit_codes'],
+               failures=done.get('failures', []), restarts=done['restarts'])
+    return doc
+
+
+def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
+              node_params: dict | None = None, timeout_s: float, respawn: bool = True,
+              max_restarts: int = 3, backoff_s=BACKOFF_S, notify=None,
+              hmi_port: int | None = None, deployment=None) -> dict:
+    """Run the units' campaigns through one graph (layout.layout: the processes, and the
+    nodes each hosts); returns {'units': {unit name: its learner's CAMPAIGN_DONE detail
+    plus 'restarts'}, 'wall_s', 'exit_codes'} once every unit is done. A unit whose
+    learner gave up has 'error' in its detail; the other units go on."""
+    notify = notify or (lambda line: print(line, flush=True))
+    logs = Path(logs)
+    by_name = {u.name: u for u in units}
+    procs = layout([u.name for u in units], nodes_per_process)
     # The launcher's own signal handling: rclpy's would turn SIGTERM into an
     # ExternalShutdownException out of spin. A signal only sets a flag; the loop acts on
     # it, so a stop in progress is never cut short by a second signal.
     stop: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
                 for sig in STOP_SIGNALS}
-    policies = {name: RestartPolicy(max_restarts, backoff_s) for name in GRAPH}
-    restarts_file = logs / 'restarts.json'
-    restarts: list[dict] = []
-    earlier = 0  # a resumed campaign's restarts.json goes on
-    pending: dict[str, dict] = {}  # node -> its death, while it backs off
+    policies = {p.name: RestartPolicy(max_restarts, backoff_s) for p in procs}
+    pending: dict[str, dict] = {}  # process -> its death, while it backs off
     node = executor = None
     started = time.monotonic()
     placed = Placement(deployment, logs, notify)
@@ -184,23 +271,27 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
         node = Node('campaign_launcher')
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        node.create_subscription(BatchEvent, names.LEARNER_EVENT, on_learner_event, qos.EVENT)
-        node.create_subscription(BatchEvent, names.BATCH_EVENT, on_plant_event, qos.EVENT)
-        supervisor = node.create_publisher(BatchEvent, names.SUPERVISOR_EVENT, qos.EVENT)
+        followers = {u.name: _UnitFollower(u, node) for u in units}
         logs.mkdir(parents=True, exist_ok=True)
-        if resume and restarts_file.is_file():
-            restarts = json.loads(restarts_file.read_text())
-            earlier = len(restarts)
+        resume = all(u.resume for u in units)
         with Children(logs, pids_file=logs / 'pids.json') as children:
             banner = f'resumed {_wall_iso(time.time())}' if resume else None
-            for name in GRAPH:
-                children.start(name, node_argv(name, config_file, out_dir, node_params or {},
-                                               campaign, managed=True),
-                               append=resume, banner=banner, netns=placed.netns_of(name))
-            lifecycle = LifecycleManager(node, list(GRAPH), notify)
+            for proc in procs:
+                children.start(proc.name, _process_argv(proc, by_name, node_params or {}, logs),
+                               append=resume, banner=banner, netns=placed.netns_of(proc.role))
+            for unit in units:  # where a fleet unit's node logs are: its processes' logs
+                hosted = {p.role: {'process': p.name, 'log': str(logs / f'{p.name}.log')}
+                          for p in procs if p.container and unit.name in p.units}
+                if hosted:
+                    (unit.out_dir / 'logs').mkdir(exist_ok=True)
+                    write_json(unit.out_dir / 'logs' / 'processes.json', hosted)
+            lifecycle = LifecycleManager(node, [i for role in names.ROLES for p in procs
+                                                if p.role == role for i in p.node_ids()],
+                                         notify)
             hmi = None if hmi_port is None else HmiChild.launch(  # the operator screen
-                children, config_file, out_dir, hmi_port, campaign, notify, append=resume)
-            while not done:
+                children, units[0].config_file, units[0].out_dir, hmi_port, units[0].campaign,
+                notify, append=resume)
+            while not all(f.done for f in followers.values()):
                 if stop:
                     raise Interrupted(stop[0])
                 executor.spin_once(timeout_sec=LOOP_S)
@@ -208,7 +299,7 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
                     lifecycle.poll()
                 except TransitionFailed as exc:
                     raise CampaignFailed(f'{exc}; the campaign is stopped:\n'
-                                         f'{children.log(exc.node, tail=20)}',
+                                         f'{children.log(_process_of(procs, exc.node), tail=20)}',
                                          exit_code=2) from exc
                 now = time.monotonic()
                 for name, pid, code in children.exited():
@@ -216,30 +307,36 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
                         hmi.on_exit(pid, code, now)
                         continue
                     tail = children.log(name, tail=20)
+                    what = f'node {name!r}' if name in names.ROLES else f'process {name!r}'
                     if not respawn:
-                        raise CampaignFailed(f'node {name!r} (pid {pid}) exited with code '
-                                             f'{code}:\n{tail}')
+                        raise CampaignFailed(f'{what} (pid {pid}) exited with code {code}:\n'
+                                             f'{tail}')
                     decision = policies[name].on_exit(code, now)
                     if isinstance(decision, GiveUp):
-                        raise CampaignFailed(f'node {name!r} (pid {pid}) exited with code '
-                                             f'{code}: {decision.reason}; not restarted:\n'
-                                             f'{tail}')
-                    notify(f'node {name!r} (pid {pid}) exited with code {code}: restarting '
+                        raise CampaignFailed(f'{what} (pid {pid}) exited with code {code}: '
+                                             f'{decision.reason}; not restarted:\n{tail}')
+                    notify(f'{what} (pid {pid}) exited with code {code}: restarting '
                            f'in {decision.delay_s:g} s (restart {decision.restart} of '
                            f'{decision.limit})')
-                    pending[name] = {'node': name, 'exit_code': code, 'pid_old': pid,
+                    proc = next(p for p in procs if p.name == name)
+                    pending[name] = {'exit_code': code, 'pid_old': pid,
                                      'restart': decision.restart, 'died_at_wall': time.time(),
-                                     **_batch_in_progress(out_dir, current)}
+                                     'in_progress': {u: followers[u].batch_in_progress()
+                                                     for u in proc.units}}
                 for name in [n for n in pending if policies[n].due(now)]:
                     record = pending.pop(name)
-                    proc = children.restart(name, banner=f'restart {record["restart"]} at '
-                                                         f'{_wall_iso(time.time())}')
+                    proc = next(p for p in procs if p.name == name)
+                    child = children.restart(name, banner=f'restart {record["restart"]} at '
+                                                          f'{_wall_iso(time.time())}')
                     policies[name].restarted(now)
-                    lifecycle.restarted(name)
-                    record.update(pid_new=proc.pid, restarted_at_wall=time.time())
-                    supervisor.publish(auth.sign(_restart_event(node, record)))
-                    restarts.append(record)
-                    write_json(restarts_file, restarts)
+                    in_progress = record.pop('in_progress')
+                    record.update(node=proc.role, pid_new=child.pid,
+                                  restarted_at_wall=time.time())
+                    if proc.container:
+                        record['process'] = proc.name
+                    for unit, node_name in zip(proc.units, proc.node_ids()):
+                        lifecycle.restarted(node_name)
+                        followers[unit].report_restart(node, {**record, **in_progress[unit]})
                 if hmi is not None:
                     hmi.poll(now)
                 if time.monotonic() - started > timeout_s:
@@ -256,14 +353,27 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
         placed.leave()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if 'error' in done:
-        raise CampaignFailed(f'learner stopped the campaign: {done["error"]}')
-    doc = load_campaign(out_dir)
-    doc['wall_s'] = time.monotonic() - started
-    doc['exit_codes'] = codes
-    doc['failures'] = done.get('failures', [])
-    doc['restarts'] = restarts[earlier:]
-    return doc
+    return {'units': {name: {**f.done, 'restarts': f.restarts[f.earlier:]}
+                      for name, f in followers.items()},
+            'wall_s': time.monotonic() - started, 'exit_codes': codes}
+
+
+def _process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> list[str]:
+    """A node's own executable; or a unit container with a spec of the nodes it hosts."""
+    def ros_args(unit: GraphUnit) -> list[str]:
+        return node_ros_args(proc.role, unit.config_file, unit.out_dir, params,
+                             unit.campaign, managed=True)
+    if not proc.container:
+        (unit_name,) = proc.units
+        return [executable(*GRAPH[proc.role]), '--ros-args', *ros_args(units[unit_name])]
+    spec = logs / f'{proc.name}.spec.json'
+    write_json(spec, {'nodes': [{'role': proc.role, 'unit': u, 'ros_args': ros_args(units[u])}
+                                for u in proc.units]})
+    return [executable('mlmpc_bringup', 'unit_container'), '--spec', str(spec)]
+
+
+def _process_of(procs: list[GraphProcess], node_name: str) -> str:
+    return next(p.name for p in procs if node_name in p.node_ids())
 
 
 def _batch_in_progress(out_dir: Path, current: dict) -> dict:

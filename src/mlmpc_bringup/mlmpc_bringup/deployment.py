@@ -7,7 +7,11 @@
     discovery: multicast   # multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) or
                            # static (ROS_STATIC_PEERS: every host's address)
 
-Every node of the graph is placed exactly once. The launcher itself (its events, the
+    fleet:                 # optional: a fleet of batch units (fleet_campaign.parse_fleet)
+      units: 4
+
+Every node of the graph is placed exactly once (a fleet's nodes go where their role
+does); a file with a fleet section only runs the fleet on this host. The launcher itself (its events, the
 lifecycle manager, restarts) runs on a host of its own, `launcher`. Without a deployment
 everything runs on this host, over loopback. On this machine the hosts are network
 namespaces (hosts.py); DDS is told to use UDP only, as between machines that share no
@@ -21,6 +25,8 @@ from pathlib import Path
 
 import yaml
 
+from .fleet_campaign import FleetSpec, parse_fleet
+
 LAUNCHER_HOST = 'launcher'
 DISCOVERY = ('multicast', 'static')
 _HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,19}$')
@@ -32,8 +38,13 @@ class DeploymentError(ValueError):
 
 @dataclass(frozen=True)
 class Deployment:
-    hosts: dict  # host -> tuple of node names
+    hosts: dict  # host -> tuple of node names; {}: all on this host
     discovery: str = 'multicast'
+    fleet: FleetSpec | None = None
+
+    @property
+    def placed(self) -> bool:
+        return bool(self.hosts)
 
     def host_of(self, node: str) -> str:
         for host, nodes in self.hosts.items():
@@ -62,14 +73,22 @@ def parse(doc, nodes) -> Deployment:
     """A deployment from the file's content; DeploymentError says what is wrong."""
     if not isinstance(doc, dict):
         raise DeploymentError('a deployment is a mapping with the key hosts')
-    unknown = set(doc) - {'hosts', 'discovery'}
+    unknown = set(doc) - {'hosts', 'discovery', 'fleet'}
     if unknown:
         raise DeploymentError(f"unknown key(s) {', '.join(sorted(unknown))}; "
-                              'known: hosts, discovery')
+                              'known: hosts, discovery, fleet')
+    fleet = None
+    if 'fleet' in doc:
+        try:
+            fleet = parse_fleet(doc['fleet'])
+        except ValueError as exc:
+            raise DeploymentError(str(exc)) from None
     discovery = doc.get('discovery', 'multicast')
     if discovery not in DISCOVERY:
         raise DeploymentError(f'discovery must be one of {", ".join(DISCOVERY)}, '
                               f'got {discovery!r}')
+    if fleet is not None and 'hosts' not in doc:
+        return Deployment({}, discovery, fleet)
     hosts = doc.get('hosts')
     if not isinstance(hosts, dict) or not hosts:
         raise DeploymentError('hosts must map each host name to the nodes it runs')
@@ -93,7 +112,7 @@ def parse(doc, nodes) -> Deployment:
     missing = [n for n in nodes if n not in placed]
     if missing:
         raise DeploymentError(f"node(s) {', '.join(missing)} placed on no host")
-    return Deployment(clean, discovery)
+    return Deployment(clean, discovery, fleet)
 
 
 def load(path, nodes) -> Deployment:

@@ -1,7 +1,8 @@
 """The launcher's lifecycle manager: drives the managed nodes' transitions over their
 lifecycle services (/NODE/get_state, /NODE/change_state), as nav2's lifecycle manager
-does. Which call comes next is decided by lifecycle_plan.LifecyclePlan; this module only
-sends the calls and feeds the answers back.
+does. A node is named by its id (names.node_id): 'plant', or 'unit_01/plant' in a
+fleet. Which call comes next is decided by lifecycle_plan.LifecyclePlan; this module
+only sends the calls and feeds the answers back.
 
 A refused transition comes back as `success: false` with no reason; the node says why
 on /diagnostics at once (mlmpc_ros.managed), and that message is what gets reported.
@@ -14,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
-from mlmpc_ros import diagnostics
+from mlmpc_ros import diagnostics, names
 
 from .lifecycle_plan import SHUTDOWN, LifecyclePlan, Stage
 
@@ -49,8 +50,10 @@ class LifecycleManager:
         self.replaced: set = set()  # restarted nodes not yet active again
         self.why: dict[str, str] = {}  # node -> the last failure it put on /diagnostics
         self.failed_at: dict[str, float] = {}
-        ros_node.create_subscription(DiagnosticArray, diagnostics.TOPIC, self._on_diagnostics,
-                                     diagnostics.QOS)
+        for unit in sorted({name.rpartition('/')[0] for name in order}):  # a fleet's units
+            topic = names.in_unit(names.DIAGNOSTICS, unit)
+            ros_node.create_subscription(DiagnosticArray, topic, self._on_diagnostics,
+                                         diagnostics.QOS)
 
     def _clients(self, name: str):
         return (self.ros.create_client(GetState, f'/{name}/get_state'),

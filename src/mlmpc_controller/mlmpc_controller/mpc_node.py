@@ -49,8 +49,8 @@ from mlmpc_ros.spin import run_node
 
 
 class MpcNode(ManagedNode):
-    def __init__(self):
-        super().__init__('mpc', 'mpc')
+    def __init__(self, **node_options):
+        super().__init__('mpc', 'mpc', **node_options)
         self.sync_timer = None
 
     def configure(self) -> None:

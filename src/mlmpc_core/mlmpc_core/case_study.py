@@ -105,6 +105,16 @@ class CaseStudy:
         None: the generic one of mlmpc_core.estimators."""
         return None
 
+    def scenario(self, cfg: dict, rng: np.random.Generator) -> dict:
+        """A fleet unit's own plant, drawn with rng: {dotted config key: value} over the
+        fleet's config (mlmpc_core.fleet). Default: none (the units differ in their seed)."""
+        return {}
+
+    def scenario_features(self, cfg: dict, batch: int) -> dict:
+        """What tells this unit's plant from another's in `batch`, as named numbers (for
+        a fleet's warm start from the closest unit, mlmpc_core.fleet). Default: none."""
+        return {}
+
     def figures(self, doc: dict, out_dir: Path, batches=None) -> list[Path]:
         """The PNGs of a campaign folder (doc: summary.load_campaign). Default: the
         generic error_norm, theta_hat, tracking and d_hat figures."""

@@ -77,8 +77,8 @@ TIMEOUT_PARAMS = {  # parameter -> (Timeouts field, description)
 
 
 class LearnerNode(ManagedNode):
-    def __init__(self):
-        super().__init__('learner', 'learner')
+    def __init__(self, **node_options):
+        super().__init__('learner', 'learner', **node_options)
         declare(self, 'out_dir', '', 'campaign output folder: batch_NNN.mcap, summary.json, '
                 'trajectories/', read_only=True)
         defaults = Timeouts()

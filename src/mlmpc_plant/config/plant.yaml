@@ -1,5 +1,5 @@
 # Parameters of the plant node (the campaign config itself comes in as config_file).
-plant:
+/**/plant:
   ros__parameters:
     timing_mode: lockstep   # lockstep | realtime
     input_timeout_s: 5.0    # lockstep: wall seconds to wait for the input of a sample

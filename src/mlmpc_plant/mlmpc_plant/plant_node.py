@@ -60,8 +60,8 @@ def parse_safe_input(value: str, u_min: float, u_max: float):
 
 
 class PlantNode(ManagedNode):
-    def __init__(self):
-        super().__init__('plant', 'plant')
+    def __init__(self, **node_options):
+        super().__init__('plant', 'plant', **node_options)
         declare(self, 'timing_mode', 'lockstep', 'lockstep | realtime',
                 constraints='one of: ' + ', '.join(TIMING_MODES))
         declare(self, 'input_timeout_s', 5.0,

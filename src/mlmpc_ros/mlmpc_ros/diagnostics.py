@@ -31,9 +31,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from mlmpc_core import health
+from mlmpc_ros import names
 from mlmpc_ros.params import declare
 
-TOPIC = '/diagnostics'
+TOPIC = names.DIAGNOSTICS
 TYPE_NAME = 'diagnostic_msgs/msg/DiagnosticArray'
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE,
@@ -110,7 +111,8 @@ class DiagnosticsPublisher:
         self.health = health.NodeHealth(role, self._limits(), window)
         self.hardware_id = (node.get_parameter('campaign_id').value
                             if node.has_parameter('campaign_id') else '')
-        self.name = f'{node.get_name()}: health'
+        # 'plant: health', or 'unit_01/plant: health' in a fleet
+        self.name = f'{node.get_fully_qualified_name().lstrip("/")}: health'
         self.pub = node.create_publisher(DiagnosticArray, TOPIC, QOS)
         self.timer = node.create_timer(period, self.publish,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -26,6 +26,7 @@ from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 
 from mlmpc_core import health
+from mlmpc_ros import names
 from mlmpc_ros.diagnostics import DiagnosticsPublisher
 from mlmpc_ros.params import declare, declare_auth_params, declare_config_params
 
@@ -36,8 +37,11 @@ SUCCESS = TransitionCallbackReturn.SUCCESS
 class ManagedNode(LifecycleNode):
     _owned: list | None = None  # entities built while configured; None: not tracking
 
-    def __init__(self, name: str, role: str):
-        super().__init__(name)
+    def __init__(self, name: str, role: str, **node_options):
+        """node_options: rclpy Node options, e.g. `namespace='/unit_01'` (a fleet's unit:
+        every graph name then lands in it, names.in_unit) and `cli_args` (a node hosted
+        in a container process with others)."""
+        super().__init__(name, **node_options)
         self.role = role
         self.active = False
         self.configured = False
@@ -123,23 +127,37 @@ class ManagedNode(LifecycleNode):
     def finalized(self) -> bool:
         return self.lifecycle_state == 'finalized'
 
-    # --- entities built while configured ---------------------------------------------
+    # --- the unit's names, and entities built while configured --------------------------
+    @property
+    def unit(self) -> str:
+        return names.unit_namespace(self.get_namespace())
+
+    def count_publishers(self, topic: str) -> int:
+        return super().count_publishers(names.in_unit(topic, self.unit))
+
+    def count_subscribers(self, topic: str) -> int:
+        return super().count_subscribers(names.in_unit(topic, self.unit))
+
     def _track(self, entity):
         if self._owned is not None:
             self._owned.append(entity)
         return entity
 
-    def create_publisher(self, *args, **kwargs):
-        return self._track(super().create_publisher(*args, **kwargs))
+    def create_publisher(self, kind, name, *args, **kwargs):
+        unit_name = names.in_unit(name, self.unit)
+        return self._track(super().create_publisher(kind, unit_name, *args, **kwargs))
 
-    def create_subscription(self, *args, **kwargs):
-        return self._track(super().create_subscription(*args, **kwargs))
+    def create_subscription(self, kind, name, *args, **kwargs):
+        unit_name = names.in_unit(name, self.unit)
+        return self._track(super().create_subscription(kind, unit_name, *args, **kwargs))
 
-    def create_service(self, *args, **kwargs):
-        return self._track(super().create_service(*args, **kwargs))
+    def create_service(self, kind, name, *args, **kwargs):
+        unit_name = names.in_unit(name, self.unit)
+        return self._track(super().create_service(kind, unit_name, *args, **kwargs))
 
-    def create_client(self, *args, **kwargs):
-        return self._track(super().create_client(*args, **kwargs))
+    def create_client(self, kind, name, *args, **kwargs):
+        unit_name = names.in_unit(name, self.unit)
+        return self._track(super().create_client(kind, unit_name, *args, **kwargs))
 
     def create_timer(self, *args, **kwargs):
         return self._track(super().create_timer(*args, **kwargs))

@@ -25,6 +25,13 @@ def run_node(node_class, args=None) -> int:
     node that reaches `finalized` (a shutdown transition) exits 0. SIGINT, SIGTERM, SIGHUP
     or the parent's death end it cleanly: its `close()` (if any) is called while the
     context is still up, no traceback."""
+    return run_nodes([node_class], args)
+
+
+def run_nodes(factories, args=None) -> int:
+    """Several nodes in this process on one executor, as a component container hosts
+    them: each factory() builds one. The rules of run_node, for all of them together:
+    the process ends when every node is finalized."""
     # Our handlers, not rclpy's: rclpy's would shut the context down from inside the
     # signal (so close() could not publish) and raise from wherever the loop is.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -38,23 +45,26 @@ def run_node(node_class, args=None) -> int:
 
     previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     parent = os.getppid()
+    nodes: list = []
     try:
         try:
-            node = node_class()
+            for factory in factories:
+                nodes.append(factory())
         except SystemExit as exc:
             print(exc, file=sys.stderr)
+            _close(nodes)
             return 2
         finally:
             constructing[0] = False
-        if not _autostart(node):
-            print(f'{node.get_name()}: {node.failure}', file=sys.stderr)
-            node.close()
-            node.destroy_node()
-            return 2
-        _spin(node, lambda: (not stop and os.getppid() == parent
-                             and not getattr(node, 'finalized', False)))
+        for node in nodes:
+            if not _autostart(node):
+                print(f'{node.get_name()}: {node.failure}', file=sys.stderr)
+                _close(nodes)
+                return 2
+        _spin(nodes, lambda: (not stop and os.getppid() == parent
+                              and not all(getattr(n, 'finalized', False) for n in nodes)))
         return 0
-    except KeyboardInterrupt:  # a stop signal while the node was being built
+    except KeyboardInterrupt:  # a stop signal while the nodes were being built
         return 0
     finally:
         rclpy.try_shutdown()
@@ -71,24 +81,33 @@ def _autostart(node) -> bool:
             and node.trigger_activate() == TransitionCallbackReturn.SUCCESS)
 
 
-def _spin(node, keep_going) -> None:
+def _close(nodes, executor=None) -> None:
+    """close() each node while the context is up, then destroy it."""
+    try:
+        for node in nodes:
+            if hasattr(node, 'close'):
+                node.close()
+    finally:
+        if executor is not None:
+            executor.shutdown(timeout_sec=1.0)
+        for node in nodes:
+            node.destroy_node()
+
+
+def _spin(nodes, keep_going) -> None:
     """spin_once in a loop, so the signal handlers and the parent check get to run."""
-    # Everything built so far (imports, the plant, the QP) lives as long as the node:
+    # Everything built so far (imports, the plant, the QP) lives as long as the nodes:
     # moving it out of the collector's reach keeps full collections, and their pauses
     # of milliseconds, out of the per-sample loop.
     gc.collect()
     gc.freeze()
     executor = SingleThreadedExecutor()
     try:
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         while keep_going() and rclpy.ok():
             executor.spin_once(timeout_sec=POLL_S)
     except ExternalShutdownException:
         pass
     finally:
-        try:
-            if hasattr(node, 'close'):
-                node.close()
-        finally:
-            executor.shutdown(timeout_sec=1.0)
-            node.destroy_node()
+        _close(nodes, executor)

@@ -53,6 +53,20 @@ class ReactorCase(CaseStudy):
             check_value(f'reactor.theta_schedule.{first}', theta, positive=True)
         p['theta_schedule'] = {first: float(theta) for first, theta in sched.items()}
 
+    def scenario(self, cfg: dict, rng: np.random.Generator) -> dict:
+        """A unit's jacket: theta of batch 1 within +-10 % of the fleet's, fouled to
+        50-70 % of it from a batch among 4..8; its initial CA within +-5 %."""
+        theta1 = self.theta_for_batch(cfg, 1) * float(rng.uniform(0.9, 1.1))
+        fouled_from = int(rng.integers(4, 9))
+        fouled = theta1 * float(rng.uniform(0.5, 0.7))
+        ca0 = float(cfg['reactor']['CA0']) * float(rng.uniform(0.95, 1.05))
+        return {'reactor.theta_schedule': {1: round(theta1, 5), fouled_from: round(fouled, 5)},
+                'reactor.CA0': round(ca0, 5)}
+
+    def scenario_features(self, cfg: dict, batch: int) -> dict:
+        """The jacket's theta in that batch and the initial concentration."""
+        return {'theta': self.theta_for_batch(cfg, batch), 'CA0': float(cfg['reactor']['CA0'])}
+
     def constitutive_disturbance(self, cfg: dict, x: np.ndarray) -> np.ndarray:
         """The reaction heat (Eq. 17) at the measured [T, CA]."""
         return reaction_heat(x[:, 0], x[:, 1], cfg['reactor'])

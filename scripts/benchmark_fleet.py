@@ -1,0 +1,181 @@
+#!/usr/bin/env python3
+"""How the graph scales with the number of batch units (a benchmark, not a test).
+
+Each run is a `run_campaign.py --fleet N` process of its own, as a user runs it:
+
+- lockstep: N units as fast as the machine goes. Prints the total samples per second,
+  each unit's real-time factor (sim time / wall time of its batch), the loop latency
+  (measurement published -> input received, every sample of every unit) and the CPU of
+  every process (the unit containers and the launcher).
+- realtime: the plant on the wall clock at --rate-factor (48: one sample each 0.25 s per
+  unit). N grows until a batch has a missed sample or a loop latency p99 above
+  --p99-limit-ms; prints the largest N that passed.
+- offline: the same fleet without ROS (the batch loop in one process), the lower bound
+  on what a unit costs.
+
+    python scripts/benchmark_fleet.py --mode lockstep --units 1 2 4 8 16
+    python scripts/benchmark_fleet.py --mode realtime --units 8 16 32 64 \\
+        --deployment config/deployments/three_hosts.yaml
+    python scripts/benchmark_fleet.py --mode offline --units 1 4 16
+
+CPU is read from /proc/<pid>/stat of each process of the run (pids.json) every
+--poll-s, the last reading before it ends; a process's CPU per sample divides by the
+samples of the units it hosts. Needs `source scripts/env.sh` (and root for --deployment).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mlmpc_core.config import load_config, n_samples
+from mlmpc_learner.bag import read_batch_log
+from mlmpc_ros import names
+
+REPO = Path(__file__).resolve().parents[1]
+TICK = os.sysconf('SC_CLK_TCK')
+
+
+def cpu_s(pid: int) -> float | None:
+    try:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
+
+
+def unit_batches(unit_dir: Path):
+    """(wall s, sim s, latencies ms, missed samples) of each batch log of a unit."""
+    for path in sorted(unit_dir.glob('batch_[0-9][0-9][0-9].mcap')):
+        events = read_batch_log(path)['topics'][names.BATCH_EVENT]['messages']
+        start = next((t, sim) for t, sim, ev in events if ev.event == 0)
+        end = next((t, sim, ev) for t, sim, ev in events if ev.event == 1)
+        detail = json.loads(end[2].detail_json)
+        yield ((end[0] - start[0]) / 1e9, (end[1] - start[1]) / 1e9,
+               detail['loop_latency_samples_ms'], int(detail['missed_samples']))
+
+
+def run_fleet(n: int, args, timing: str, options=()) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / 'fleet'
+        argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
+                '--fleet', str(n), '--nodes-per-process', str(args.nodes_per_process),
+                '--set', f'batches={args.batches}', '--set', 'output.figures=false',
+                *[a for s in args.set for a in ('--set', s)], *options]
+        if timing != 'offline':
+            argv += ['--timing', timing]
+            if timing == 'realtime':
+                argv += ['--rate-factor', str(args.rate_factor)]
+        else:
+            argv += ['--offline']
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.monotonic()
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        cpu: dict[str, float] = {}
+        while proc.poll() is None:
+            pids = {}
+            try:
+                pids = json.loads((out / 'logs' / 'pids.json').read_text())
+            except (OSError, ValueError):
+                pass
+            for name, pid in {**pids, 'launcher': proc.pid}.items():
+                value = cpu_s(pid)
+                if value is not None:
+                    cpu[name] = max(cpu.get(name, 0.0), value)
+            time.sleep(args.poll_s)
+        wall = time.monotonic() - t0
+        text = proc.stdout.read()
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        if proc.returncode != 0:
+            raise SystemExit(f'fleet of {n} failed ({proc.returncode}):\n{text[-3000:]}')
+        units = sorted(p for p in out.iterdir() if p.name.startswith('unit_'))
+        res = {'n': n, 'wall_s': wall, 'cpu': cpu,
+               'cpu_total_s': (after.ru_utime + after.ru_stime
+                               - before.ru_utime - before.ru_stime)}
+        if timing == 'offline':
+            return res
+        batches = [b for u in units for b in unit_batches(u)]
+        lat = np.concatenate([np.asarray(b[2]) for b in batches])
+        res.update(rtf=[b[1] / b[0] for b in batches], lat=lat,
+                   missed=sum(b[3] for b in batches),
+                   batch_wall=[b[0] for b in batches])
+        return res
+
+
+def per_sample_ms(res: dict, k: int, batches: int, nodes_per_process: int) -> dict:
+    """CPU ms per sample of each process: by the samples of the units it hosts."""
+    n = res['n']
+    out = {}
+    for name, seconds in sorted(res['cpu'].items()):
+        if name == 'launcher':
+            hosted = n
+        else:
+            chunk = int(name.rsplit('_', 1)[1])
+            hosted = min(nodes_per_process, n - (chunk - 1) * nodes_per_process)
+        out[name] = 1e3 * seconds / (hosted * k * batches)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--mode', choices=('lockstep', 'realtime', 'offline'), required=True)
+    ap.add_argument('--units', type=int, nargs='+', default=[1, 2, 4, 8, 16])
+    ap.add_argument('--nodes-per-process', type=int, default=8)
+    ap.add_argument('--batches', type=int, default=1)
+    ap.add_argument('--rate-factor', type=float, default=48.0)
+    ap.add_argument('--p99-limit-ms', type=float, default=20.0)
+    ap.add_argument('--deployment', metavar='FILE', help='run the fleet on these hosts')
+    ap.add_argument('--poll-s', type=float, default=0.2)
+    ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
+    args = ap.parse_args()
+    cfg = load_config(None, [f'batches={args.batches}', *args.set])
+    k = n_samples(cfg)
+    options = ['--deployment', args.deployment] if args.deployment else []
+    where = f'on {Path(args.deployment).stem}' if args.deployment else 'on one host'
+    print(f'{args.mode} fleet {where}, {args.batches} batch(es) of {k} samples per unit, '
+          f'{args.nodes_per_process} nodes per process, {os.cpu_count()} cores', flush=True)
+    largest = None
+    for n in args.units:
+        res = run_fleet(n, args, args.mode, options)
+        samples = n * k * args.batches
+        if args.mode == 'offline':
+            print(f'N={n:3d}: wall {res["wall_s"]:.1f} s, {samples / res["wall_s"]:.0f} '
+                  f'samples/s, CPU {res["cpu_total_s"]:.1f} s = '
+                  f'{1e3 * res["cpu_total_s"] / samples:.2f} ms per sample', flush=True)
+            continue
+        lat = res['lat']
+        p99 = float(np.percentile(lat, 99))
+        cpu = per_sample_ms(res, k, args.batches, args.nodes_per_process)
+        total_cpu = sum(res['cpu'].values())
+        line = (f'N={n:3d}: {samples / max(res["batch_wall"]):.0f} samples/s, real-time '
+                f'factor per unit median {np.median(res["rtf"]):.1f} (min '
+                f'{min(res["rtf"]):.1f}), loop latency median {np.median(lat):.2f} ms p99 '
+                f'{p99:.2f} ms, missed {res["missed"]}, CPU {total_cpu:.1f} s = '
+                f'{1e3 * total_cpu / samples:.2f} ms per sample; per process ms/sample: '
+                + ', '.join(f'{name} {v:.2f}' for name, v in cpu.items()))
+        print(line, flush=True)
+        if args.mode == 'realtime':
+            ok = res['missed'] == 0 and p99 <= args.p99_limit_ms
+            if not ok:
+                print(f'N={n}: fails (missed {res["missed"]}, p99 {p99:.1f} ms > '
+                      f'{args.p99_limit_ms:g} ms or samples missed)', flush=True)
+                break
+            largest = n
+    if args.mode == 'realtime':
+        print(f'largest fleet in real time (rate_factor {args.rate_factor:g}, no missed '
+              f'sample, p99 <= {args.p99_limit_ms:g} ms) {where}: N = {largest}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

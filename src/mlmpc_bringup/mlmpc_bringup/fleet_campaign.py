@@ -1,0 +1,135 @@
+"""Run a fleet: every unit's campaign in its own folder, offline or through one graph, and
+the fleet's summary and figure.
+
+    <out>/fleet.json           the plan: units, what each unit was given, the layout
+    <out>/unit_01/ ...         each unit's folder, as a single campaign writes it
+    <out>/logs/                the graph's processes (unit containers) and their PIDs
+    <out>/fleet_summary.json   per unit and across units (mlmpc_core.fleet.fleet_summary)
+    <out>/fleet.png            error_norm per batch of every unit
+
+The folder rules of a single campaign apply to each unit (run_folder.plan_run): a unit
+folder that holds a campaign is refused unless --resume or --force; on --resume the
+units already complete are not run again.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mlmpc_core.fleet import FLEET_FIGURE, FLEET_FILE, FLEET_SUMMARY, fleet_summary, plot_fleet
+from mlmpc_core.summary import load_campaign
+
+from .run_folder import RunFolderError, plan_run, prepare, remove_campaign, write_json
+
+
+@dataclass(frozen=True)
+class FleetSpec:
+    """The fleet section of a deployment file, or --fleet N on the command line."""
+    units: int
+    seed: int = 0
+    draw: bool = True  # each unit's seed and plant scenario drawn from `seed`
+    nodes_per_process: int = 8
+    per_unit: dict | None = None  # unit name -> {dotted config key: value}
+    warm_start: str | None = None  # a unit's or an earlier fleet's folder to start from
+
+
+FLEET_KEYS = ('units', 'seed', 'draw', 'nodes_per_process', 'unit_config', 'warm_start')
+
+
+def parse_fleet(doc) -> FleetSpec:
+    """The `fleet:` section of a deployment file; ValueError says what is wrong.
+
+        fleet:
+          units: 4              # unit_01 .. unit_04
+          seed: 0               # draws each unit's seed and plant scenario
+          draw: true            # false: the units differ only by unit_config
+          nodes_per_process: 8  # nodes of one role that share a process (executor)
+          unit_config:          # per unit, dotted config keys, applied last
+            unit_02: {seed: 11, reactor.theta_schedule: {1: 0.08, 6: 0.05}}
+          warm_start: runs/fleet_a  # every unit starts from the closest unit of that
+                                    # fleet (or from that unit, given a unit's folder)
+    """
+    if not isinstance(doc, dict):
+        raise ValueError('fleet: a mapping with the key units')
+    unknown = sorted(set(doc) - set(FLEET_KEYS))
+    if unknown:
+        raise ValueError(f"fleet: unknown key(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(FLEET_KEYS)}")
+    for key, low in (('units', 1), ('seed', 0), ('nodes_per_process', 1)):
+        value = doc.get(key, 0 if key == 'seed' else (None if key == 'units' else 8))
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f'fleet.{key} must be an integer >= {low}, got {value!r}')
+    if not isinstance(doc.get('draw', True), bool):
+        raise ValueError('fleet.draw must be true or false')
+    per_unit = doc.get('unit_config') or {}
+    if not isinstance(per_unit, dict) or not all(isinstance(v, dict) for v in per_unit.values()):
+        raise ValueError('fleet.unit_config maps a unit name to {config key: value}')
+    warm = doc.get('warm_start')
+    if warm is not None and (not isinstance(warm, str) or not warm):
+        raise ValueError('fleet.warm_start is a folder: a unit of an earlier fleet, or the '
+                         'fleet (then each unit starts from the closest of its units)')
+    return FleetSpec(doc['units'], doc.get('seed', 0), doc.get('draw', True),
+                     doc.get('nodes_per_process', 8), per_unit, warm)
+
+
+def plan_folders(plans, out: Path, *, resume: bool, force: bool) -> dict:
+    """unit name -> its RunPlan; decided for every unit before anything is written."""
+    folders = {}
+    for p in plans:
+        try:
+            folders[p.name] = plan_run(out / p.name, p.cfg, resume=resume, force=force)
+        except RunFolderError as exc:
+            raise RunFolderError(f'fleet unit {p.name}: {exc}') from None
+    return folders
+
+
+def write_plan(out: Path, spec: FleetSpec, plans) -> None:
+    write_json(out / FLEET_FILE, {
+        'units': {p.name: p.overrides for p in plans}, 'seed': spec.seed, 'draw': spec.draw,
+        'nodes_per_process': spec.nodes_per_process,
+        'warm_start': {p.name: p.warm_source for p in plans if p.warm_source}})
+
+
+def run_fleet_offline(plans, folders: dict, progress) -> None:
+    from mlmpc_core.campaign import run_offline
+    for p in plans:
+        plan = folders[p.name]
+        if plan.mode == 'complete':
+            continue
+        if plan.mode == 'force':
+            remove_campaign(plan.out_dir)
+        plan.out_dir.mkdir(parents=True, exist_ok=True)
+        run_offline(p.cfg, plan.out_dir,
+                    progress=lambda b, n, e, name=p.name: progress(name, b, n, e))
+
+
+def run_fleet_ros(plans, folders: dict, out: Path, spec: FleetSpec, progress, **graph) -> dict:
+    """Every unit not complete yet through one graph (campaign.run_graph); returns its
+    result. graph: run_graph's options (node_params, respawn, deployment, ...)."""
+    from .campaign import GraphUnit, run_graph
+    units = []
+    for p in plans:
+        plan = folders[p.name]
+        if plan.mode == 'complete':
+            continue
+        units.append(GraphUnit(p.name, plan.cfg, plan.out_dir, prepare(plan), plan.resume,
+                               lambda b, n, e, name=p.name: progress(name, b, n, e)))
+    if not units:
+        return {'units': {}, 'wall_s': 0.0, 'exit_codes': {}}
+    n_batches = max(int(u.cfg['batches']) for u in units)
+    # lockstep units share the cores: the time a campaign may take grows with them
+    timeout_s = 120.0 + 60.0 * n_batches * max(1.0, len(units) / 2)
+    return run_graph(units, out / 'logs', nodes_per_process=spec.nodes_per_process,
+                     timeout_s=timeout_s, **graph)
+
+
+def summarise(out: Path, plans, extra: dict) -> dict:
+    """fleet_summary.json and fleet.png from the units' folders."""
+    docs = {p.name: load_campaign(out / p.name, trajectories=False) for p in plans
+            if (out / p.name / 'summary.json').is_file()}
+    summary = {**fleet_summary(docs), **extra}
+    write_json(out / FLEET_SUMMARY, summary)
+    if docs:
+        plot_fleet(summary, out / FLEET_FIGURE)
+    return summary
+
