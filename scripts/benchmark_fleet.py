@@ -19,8 +19,9 @@ Each run is a `run_campaign.py --fleet N` process of its own, as a user runs it:
     python scripts/benchmark_fleet.py --mode offline --units 1 4 16
 
 CPU is read from /proc/<pid>/stat of each process of the run (pids.json) every
---poll-s, the last reading before it ends; a process's CPU per sample divides by the
-samples of the units it hosts. Needs `source scripts/env.sh` (and root for --deployment).
+--poll-s; what counts is the CPU used between the first batch START and the last END
+(start-up and shut-down left out); a process's CPU per sample divides that by the samples
+of the units it hosts. Needs `source scripts/env.sh` (and root for --deployment).
 """
 from __future__ import annotations
 
@@ -53,14 +54,16 @@ def cpu_s(pid: int) -> float | None:
 
 
 def unit_batches(unit_dir: Path):
-    """(wall s, sim s, latencies ms, missed samples) of each batch log of a unit."""
+    """(wall s, sim s, latencies ms, missed samples, wall START, wall END) of each batch
+    log of a unit (wall times in s since the epoch: the logs' receive times)."""
     for path in sorted(unit_dir.glob('batch_[0-9][0-9][0-9].mcap')):
         events = read_batch_log(path)['topics'][names.BATCH_EVENT]['messages']
         start = next((t, sim) for t, sim, ev in events if ev.event == 0)
         end = next((t, sim, ev) for t, sim, ev in events if ev.event == 1)
         detail = json.loads(end[2].detail_json)
         yield ((end[0] - start[0]) / 1e9, (end[1] - start[1]) / 1e9,
-               detail['loop_latency_samples_ms'], int(detail['missed_samples']))
+               detail['loop_latency_samples_ms'], int(detail['missed_samples']),
+               start[0] / 1e9, end[0] / 1e9)
 
 
 def run_fleet(n: int, args, timing: str, options=()) -> dict:
@@ -80,7 +83,7 @@ def run_fleet(n: int, args, timing: str, options=()) -> dict:
         t0 = time.monotonic()
         proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
-        cpu: dict[str, float] = {}
+        series: dict[str, list] = {}  # process -> [(wall time, CPU s)]
         while proc.poll() is None:
             pids = {}
             try:
@@ -90,7 +93,7 @@ def run_fleet(n: int, args, timing: str, options=()) -> dict:
             for name, pid in {**pids, 'launcher': proc.pid}.items():
                 value = cpu_s(pid)
                 if value is not None:
-                    cpu[name] = max(cpu.get(name, 0.0), value)
+                    series.setdefault(name, []).append((time.time(), value))
             time.sleep(args.poll_s)
         wall = time.monotonic() - t0
         text = proc.stdout.read()
@@ -98,16 +101,22 @@ def run_fleet(n: int, args, timing: str, options=()) -> dict:
         if proc.returncode != 0:
             raise SystemExit(f'fleet of {n} failed ({proc.returncode}):\n{text[-3000:]}')
         units = sorted(p for p in out.iterdir() if p.name.startswith('unit_'))
-        res = {'n': n, 'wall_s': wall, 'cpu': cpu,
+        res = {'n': n, 'wall_s': wall,
                'cpu_total_s': (after.ru_utime + after.ru_stime
                                - before.ru_utime - before.ru_stime)}
         if timing == 'offline':
             return res
         batches = [b for u in units for b in unit_batches(u)]
+        # CPU while batches ran (first START to last END), without start-up and shut-down
+        t0, t1 = min(b[4] for b in batches), max(b[5] for b in batches)
+        res['phase_s'] = t1 - t0
+        res['cpu'] = {}
+        for name, points in series.items():
+            t, c = np.asarray(points).T
+            res['cpu'][name] = float(np.interp(t1, t, c) - np.interp(t0, t, c))
         lat = np.concatenate([np.asarray(b[2]) for b in batches])
         res.update(rtf=[b[1] / b[0] for b in batches], lat=lat,
-                   missed=sum(b[3] for b in batches),
-                   batch_wall=[b[0] for b in batches])
+                   missed=sum(b[3] for b in batches))
         return res
 
 
@@ -144,20 +153,26 @@ def main() -> int:
     where = f'on {Path(args.deployment).stem}' if args.deployment else 'on one host'
     print(f'{args.mode} fleet {where}, {args.batches} batch(es) of {k} samples per unit, '
           f'{args.nodes_per_process} nodes per process, {os.cpu_count()} cores', flush=True)
-    largest = None
+    largest, previous = None, None
     for n in args.units:
         res = run_fleet(n, args, args.mode, options)
         samples = n * k * args.batches
         if args.mode == 'offline':
+            # start-up (imports) is paid once per run: the step from the previous N is
+            # what one more unit's sample costs
+            step = '' if previous is None else (
+                f', {1e3 * (res["cpu_total_s"] - previous[1]) / (samples - previous[0]):.2f} '
+                f'ms per sample more than N={previous[2]}')
             print(f'N={n:3d}: wall {res["wall_s"]:.1f} s, {samples / res["wall_s"]:.0f} '
                   f'samples/s, CPU {res["cpu_total_s"]:.1f} s = '
-                  f'{1e3 * res["cpu_total_s"] / samples:.2f} ms per sample', flush=True)
+                  f'{1e3 * res["cpu_total_s"] / samples:.2f} ms per sample{step}', flush=True)
+            previous = (samples, res['cpu_total_s'], n)
             continue
         lat = res['lat']
         p99 = float(np.percentile(lat, 99))
         cpu = per_sample_ms(res, k, args.batches, args.nodes_per_process)
         total_cpu = sum(res['cpu'].values())
-        line = (f'N={n:3d}: {samples / max(res["batch_wall"]):.0f} samples/s, real-time '
+        line = (f'N={n:3d}: {samples / res["phase_s"]:.0f} samples/s, real-time '
                 f'factor per unit median {np.median(res["rtf"]):.1f} (min '
                 f'{min(res["rtf"]):.1f}), loop latency median {np.median(lat):.2f} ms p99 '
                 f'{p99:.2f} ms, missed {res["missed"]}, CPU {total_cpu:.1f} s = '

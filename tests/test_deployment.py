@@ -24,6 +24,7 @@ from mlmpc_bringup import hosts as hosts_mod
 from mlmpc_bringup.deployment import DeploymentError, parse
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import load_config
+from mlmpc_core.fleet import plan_fleet
 from mlmpc_interfaces.msg import Measurement
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_ros import names
@@ -31,6 +32,7 @@ from support.faults import SHORT, Campaign, summary_entries
 
 ROOT = Path(__file__).resolve().parent.parent
 THREE_HOSTS = str(ROOT / 'config' / 'deployments' / 'three_hosts.yaml')
+FLEET_THREE_HOSTS = str(ROOT / 'config' / 'deployments' / 'fleet_three_hosts.yaml')
 GRAPH = ['plant', 'mpc', 'learner']
 PARAMS = {'plant': {'input_timeout_s': 1.0}}
 
@@ -155,6 +157,28 @@ def test_three_hosts_give_the_one_host_numbers(tmp_path, runs):
         for key in ('error_norm', 'error_norm_true'):
             assert math.isclose(g[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, g, o)
         assert g['missed_samples'] == 0 and g['faults'] == []
+
+
+def test_a_fleet_on_three_hosts_gives_each_units_own_numbers(tmp_path, runs):
+    """Two units, the plants' container on the field host, the MPCs' on the control host,
+    the learners' on the historian: each unit equals its own offline campaign to 1e-9."""
+    out = tmp_path / 'fleet'
+    run = Campaign(out, '--deployment', FLEET_THREE_HOSTS, '--fleet', '2', batches=2)
+    try:
+        placed = _hosts(out, runs)
+        assert run.wait(120) == 0, run.output
+        assert set(run.pids()) == {'plant_1', 'mpc_1', 'learner_1'}
+    finally:
+        run.end()
+    assert {h['netns'] for h in placed['hosts'].values()} and len(placed['hosts']) == 4
+    plans = plan_fleet(None, ['batches=2', *SHORT], 2, seed=0)
+    for p in plans:
+        graph = summary_entries(out / p.name)
+        offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
+        assert len(graph) == 2
+        for g, o in zip(graph, offline):
+            assert math.isclose(g['error_norm'], o['error_norm'], rel_tol=1e-9, abs_tol=0.0)
+            assert g['missed_samples'] == 0
 
 
 def test_the_mpc_host_cut_off_for_3_s_mid_batch(tmp_path, runs):

@@ -40,35 +40,61 @@ class TransitionFailed(RuntimeError):
 
 
 class LifecycleManager:
+    """While every node is active, nothing of it is left in the launcher's wait set: its
+    lifecycle clients and /diagnostics subscriptions are made when a node needs bringing
+    up (at launch, after a restart, at shutdown) and destroyed once all are active
+    again; in a fleet of 64 units they would be some 400 entities that every wake-up of
+    the launcher's executor walks through."""
+
     def __init__(self, ros_node, order, notify, *, wait_s: float = 60.0,
                  call_s: float = 2.0):
         self.ros, self.notify = ros_node, notify
         self.plan = LifecyclePlan(order, time.monotonic(), wait_s=wait_s, call_s=call_s)
-        self.clients = {name: self._clients(name) for name in order}
+        self.clients: dict = {}  # node -> (get_state, change_state), while needed
+        self.watching: dict = {}  # unit -> its /diagnostics subscription, while needed
         self.in_flight: dict = {}  # node -> the future of its last call
         self.announced = False
         self.replaced: set = set()  # restarted nodes not yet active again
         self.why: dict[str, str] = {}  # node -> the last failure it put on /diagnostics
         self.failed_at: dict[str, float] = {}
-        for unit in sorted({name.rpartition('/')[0] for name in order}):  # a fleet's units
-            topic = names.in_unit(names.DIAGNOSTICS, unit)
-            ros_node.create_subscription(DiagnosticArray, topic, self._on_diagnostics,
-                                         diagnostics.QOS)
+        self._watch(order)
+
+    def _watch(self, names_) -> None:
+        """Clients for these nodes, and the /diagnostics of their units (a refused
+        transition's reason)."""
+        for name in names_:
+            if name not in self.clients:
+                self.clients[name] = self._clients(name)
+            unit = name.rpartition('/')[0]
+            if unit not in self.watching:
+                self.watching[unit] = self.ros.create_subscription(
+                    DiagnosticArray, names.in_unit(names.DIAGNOSTICS, unit),
+                    self._on_diagnostics, diagnostics.QOS)
+
+    def _park(self) -> None:
+        """Every node active and no call left in flight: drop the clients and the
+        subscriptions until a node needs them again."""
+        for pair in self.clients.values():
+            for client in pair:
+                self.ros.destroy_client(client)
+        for sub in self.watching.values():
+            self.ros.destroy_subscription(sub)
+        self.clients, self.watching, self.in_flight = {}, {}, {}
 
     def _clients(self, name: str):
         return (self.ros.create_client(GetState, f'/{name}/get_state'),
                 self.ros.create_client(ChangeState, f'/{name}/change_state'))
 
     def _renew_clients(self, name: str) -> None:
-        for client in self.clients[name]:
+        for client in self.clients.pop(name, ()):
             self.ros.destroy_client(client)
-        self.clients[name] = self._clients(name)
+        self._watch([name])
         self.in_flight.pop(name, None)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             node = status.name.removesuffix(': health')
-            if node in self.clients and ' failed: ' in status.message:
+            if node in self.plan.nodes and ' failed: ' in status.message:
                 self.why[node] = status.message
 
     # --- bring up ------------------------------------------------------------------------
@@ -95,6 +121,9 @@ class LifecycleManager:
         for name in [n for n in self.replaced if self.plan.stage(n) == Stage.ACTIVE]:
             self.replaced.discard(name)
             self.notify(f'node {name!r} active again')
+        if self.clients and self.plan.all_active() \
+                and all(f.done() for f in self.in_flight.values()):
+            self._park()
 
     def _ready(self, name: str) -> bool:
         get_state, change_state = self.clients[name]
@@ -137,7 +166,12 @@ class LifecycleManager:
         """Every node to finalized, in the reverse order (the learner first, so it stops
         supervising before the graph goes); {node: True if it answered success}."""
         done: dict[str, bool] = {}
-        for name in reversed(list(self.clients)):
+        order = list(reversed(self.plan.order))
+        self._watch(order)
+        deadline = time.monotonic() + timeout_s  # new clients: discovery first
+        while not all(self._ready(n) for n in order) and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        for name in order:
             get_state, change_state = self.clients[name]
             deadline = time.monotonic() + timeout_s
             if not self._ready(name):
