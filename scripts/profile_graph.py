@@ -1,0 +1,314 @@
+#!/usr/bin/env python3
+"""Per-sample CPU cost of the node graph, per process (a benchmark, not a test).
+
+Runs campaigns through `run_campaign.py` (launcher + plant, MPC, learner processes) and
+samples every process's CPU time (user + sys, /proc/<pid>/stat) every --poll seconds. The
+steady part of a campaign is the window from the moment the learner opens batch 1's log
+(batch_001.mcap.tmp: the model push, just before the start) to the moment the last
+batch's log is final (learned): CPU in that window / (batches x samples) is the cost per
+sample, with what happens between batches (estimate, logs, pushes) spread over them.
+Start-up (imports, discovery, lifecycle) and shutdown are reported apart. Needs
+`source scripts/env.sh`.
+
+    python scripts/profile_graph.py                        # lockstep and realtime, 1 run each
+    python scripts/profile_graph.py --timing lockstep --runs 3
+    python scripts/profile_graph.py --profile /tmp/prof    # also cProfile each node
+
+--profile DIR: each node runs under cProfile (a sitecustomize hook put first on
+PYTHONPATH, enabled by MLMPC_PROFILE_DIR; nothing in the nodes changes), its stats go to
+DIR/<node>.<timing>.<pid>.prof and the top functions are printed. cProfile slows the
+nodes down: take the CPU numbers from a run without it.
+--env KEY=VALUE: set in the campaign's environment (e.g. MLMPC_EXECUTOR=single).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import pstats
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TICK = os.sysconf('SC_CLK_TCK')
+NODES = ('plant_node', 'mpc_node', 'learner_node')
+
+HOOK = '''\
+import os, sys
+_dir = os.environ.get('MLMPC_PROFILE_DIR')
+_exe = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ''
+if _dir and _exe in {nodes!r}:
+    import atexit, cProfile
+    _prof = cProfile.Profile()
+    def _dump():
+        import signal
+        _prof.disable()
+        for _sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # the launcher's stop
+            signal.signal(_sig, signal.SIG_IGN)                      # must not cut the dump
+        _tag = os.environ.get('MLMPC_PROFILE_TAG', 'run')
+        _prof.dump_stats(os.path.join(_dir, f'{{_exe}}.{{_tag}}.{{os.getpid()}}.prof'))
+    atexit.register(_dump)
+    _prof.enable()
+'''.format(nodes=NODES)
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a live process (s), None if it is gone."""
+    try:
+        with open(f'/proc/{pid}/stat', 'rb') as fh:
+            fields = fh.read().rsplit(b')', 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / TICK  # fields 14, 15 of stat(5)
+
+
+def thread_seconds(pid: int) -> dict[int, tuple[str, float]]:
+    """tid -> (thread name, utime + stime in s) of a live process."""
+    out = {}
+    try:
+        tids = os.listdir(f'/proc/{pid}/task')
+    except OSError:
+        return out
+    for tid in tids:
+        try:
+            with open(f'/proc/{pid}/task/{tid}/stat', 'rb') as fh:
+                raw = fh.read()
+        except OSError:
+            continue
+        head, tail = raw.rsplit(b')', 1)
+        name = head.split(b'(', 1)[1].decode(errors='replace')
+        fields = tail.split()
+        out[int(tid)] = (name, (int(fields[11]) + int(fields[12])) / TICK)
+    return out
+
+
+def thread_kind(name: str, is_main: bool) -> str:
+    """Fast DDS names its threads dds.<kind>.<port>: the port goes."""
+    if is_main:
+        return 'main (Python)'
+    return name.rstrip('0123456789').rstrip('.') or name
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    try:
+        for task in os.listdir(f'/proc/{pid}/task'):
+            with open(f'/proc/{pid}/task/{task}/children') as fh:
+                out += [int(p) for p in fh.read().split()]
+    except OSError:
+        pass
+    return out
+
+
+def role_of(pid: int) -> str | None:
+    try:
+        with open(f'/proc/{pid}/cmdline', 'rb') as fh:
+            argv = fh.read().split(b'\0')
+    except OSError:
+        return None
+    for arg in argv[:3]:
+        name = os.path.basename(arg.decode(errors='replace'))
+        if name in NODES:
+            return name.removesuffix('_node')
+    return None
+
+
+class Sampler:
+    """CPU seconds of the launcher and every node process it started, over time."""
+
+    def __init__(self, launcher: int):
+        self.launcher = launcher
+        self.roles = {launcher: 'launcher'}
+        self.last: dict[int, float] = {}  # pid -> last CPU seconds seen
+        self.threads: dict[tuple, float] = {}  # (pid, tid, kind) -> last CPU seconds
+
+    def sample(self) -> None:
+        for pid in children(self.launcher):
+            if pid not in self.roles:
+                role = role_of(pid)
+                if role is not None:
+                    self.roles[pid] = role
+        for pid in self.roles:
+            cpu = cpu_seconds(pid)
+            if cpu is not None:
+                self.last[pid] = cpu
+            if self.per_thread:
+                for tid, (name, tcpu) in thread_seconds(pid).items():
+                    self.threads[(pid, tid, thread_kind(name, tid == pid))] = tcpu
+
+    per_thread = True
+
+    def by_thread(self) -> dict[str, float]:
+        """CPU seconds per 'role: thread kind' so far."""
+        out: dict[str, float] = {}
+        for (pid, _tid, kind), cpu in self.threads.items():
+            key = f'{self.roles[pid]}: {kind}'
+            out[key] = out.get(key, 0.0) + cpu
+        return out
+
+    def by_role(self) -> dict[str, float]:
+        """CPU seconds per role so far (respawned processes added up)."""
+        out = {'launcher': 0.0, 'plant': 0.0, 'mpc': 0.0, 'learner': 0.0}
+        for pid, cpu in self.last.items():
+            out[self.roles[pid]] += cpu
+        return out
+
+
+def run_one(args, timing: str, out: Path, env: dict, tag: str) -> dict:
+    sets = ['output.figures=false', f'batches={args.batches}']
+    options = []
+    if timing == 'realtime':
+        sets.append(f'plant.batch_minutes={args.rt_batch_minutes:g}')
+        options += ['--timing', 'realtime', '--rate-factor', f'{args.rate_factor:g}']
+    elif args.batch_minutes:
+        sets.append(f'plant.batch_minutes={args.batch_minutes:g}')
+    sets += args.set
+    argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
+            '--force', *[a for s in sets for a in ('--set', s)], *options]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.monotonic()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env={**env, 'MLMPC_PROFILE_TAG': tag})
+    sampler = Sampler(proc.pid)
+    first = out / 'batch_001.mcap.tmp'
+    last = out / f'batch_{args.batches:03d}.mcap'
+    marks: dict[str, tuple[float, dict]] = {}
+    while proc.poll() is None:
+        sampler.sample()
+        now = time.monotonic()
+        if 'start' not in marks and (first.exists() or (out / 'batch_001.mcap').exists()):
+            marks['start'] = (now, sampler.by_role(), sampler.by_thread())
+        if 'start' in marks and 'end' not in marks and last.exists():
+            marks['end'] = (now, sampler.by_role(), sampler.by_thread())
+        time.sleep(args.poll)
+    output = proc.stdout.read()
+    wall = time.monotonic() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode != 0 or 'end' not in marks:
+        raise SystemExit(f'campaign failed ({proc.returncode}):\n{output}')
+    total = sampler.by_role()
+    (ts, cs, ths), (te, ce, the) = marks['start'], marks['end']
+    summary = json.loads((out / 'summary.json').read_text())
+    entries = summary['batches'] if isinstance(summary, dict) else summary
+    samples = sum(int(e['samples']) for e in entries)
+    window = {role: ce[role] - cs[role] for role in ce}
+    return {
+        'timing': timing, 'samples': samples, 'wall_s': wall, 'window_s': te - ts,
+        'startup': cs, 'window': window, 'total': total,
+        'threads': {k: v - ths.get(k, 0.0) for k, v in the.items()},
+        'rusage_all_s': (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime),
+        'error_norms': [e['error_norm'] for e in entries],
+        'missed': [e.get('missed_samples', 0) for e in entries],
+    }
+
+
+def fmt_table(results: list[dict]) -> str:
+    roles = ('plant', 'mpc', 'learner', 'launcher')
+    lines = ['| timing | run | samples | window s | ' + ' | '.join(f'{r} ms/sample' for r in roles)
+             + ' | nodes ms/sample | all ms/sample | nodes % core | start-up CPU s (nodes) |'
+             + ' total CPU s (rusage) |',
+             '| --- ' * (10 + len(roles)) + '|']
+    for i, r in enumerate(results):
+        per = {role: 1e3 * r['window'][role] / r['samples'] for role in roles}
+        nodes = per['plant'] + per['mpc'] + per['learner']
+        share = 100 * sum(r['window'][x] for x in ('plant', 'mpc', 'learner')) / r['window_s']
+        startup = sum(r['startup'][x] for x in ('plant', 'mpc', 'learner'))
+        lines.append(f"| {r['timing']} | {r.get('run', i + 1)} | {r['samples']} | "
+                     f"{r['window_s']:.1f} | "
+                     + ' | '.join(f'{per[role]:.2f}' for role in roles)
+                     + f' | {nodes:.2f} | {nodes + per["launcher"]:.2f} | {share:.1f} | '
+                     f"{startup:.2f} | {r['rusage_all_s']:.2f} |")
+    return '\n'.join(lines)
+
+
+def medians(results: list[dict]) -> list[dict]:
+    out = []
+    for timing in dict.fromkeys(r['timing'] for r in results):
+        rs = [r for r in results if r['timing'] == timing]
+        if len(rs) < 2:
+            continue
+        med = {'timing': timing, 'run': 'median', 'samples': rs[0]['samples'],
+               'window_s': statistics.median(r['window_s'] for r in rs),
+               'rusage_all_s': statistics.median(r['rusage_all_s'] for r in rs)}
+        for key in ('window', 'startup'):
+            med[key] = {role: statistics.median(r[key][role] for r in rs) for role in rs[0][key]}
+        # per-sample medians: window CPU scaled so that / samples gives the median
+        out.append(med)
+    return out
+
+
+def print_profile(prof_dir: Path, tag: str, top: int) -> None:
+    for path in sorted(prof_dir.glob(f'*.{tag}.*.prof')):
+        print(f'\n=== {path.name}: top {top} by own time (tottime) ===')
+        st = pstats.Stats(str(path))
+        st.sort_stats('tottime').print_stats(top)
+        print(f'=== {path.name}: top {top} by cumulative time ===')
+        st.sort_stats('cumulative').print_stats(top)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('--timing', choices=('lockstep', 'realtime', 'both'), default='both')
+    ap.add_argument('--runs', type=int, default=1, help='runs per timing (default 1)')
+    ap.add_argument('--batches', type=int, default=2, help='batches per campaign (default 2)')
+    ap.add_argument('--batch-minutes', type=float, default=None,
+                    help='lockstep: plant.batch_minutes (default: the config\'s, 80 = 400 samples)')
+    ap.add_argument('--rt-batch-minutes', type=float, default=20.0,
+                    help='realtime: plant.batch_minutes (default 20 = 100 samples, 25 s wall '
+                         'per batch at rate factor 48)')
+    ap.add_argument('--rate-factor', type=float, default=48.0)
+    ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
+    ap.add_argument('--env', action='append', default=[], metavar='KEY=VALUE')
+    ap.add_argument('--poll', type=float, default=0.05, help='sampling period of /proc (s)')
+    ap.add_argument('--profile', metavar='DIR', help='cProfile every node into DIR')
+    ap.add_argument('--top', type=int, default=30)
+    ap.add_argument('--json', metavar='FILE', help='write the raw numbers here')
+    args = ap.parse_args()
+
+    env = dict(os.environ)
+    for item in args.env:
+        key, _, value = item.partition('=')
+        env[key] = value
+    if args.profile:
+        prof_dir = Path(args.profile).resolve()
+        hook = prof_dir / 'hook'
+        hook.mkdir(parents=True, exist_ok=True)
+        (hook / 'sitecustomize.py').write_text(HOOK)
+        env['PYTHONPATH'] = str(hook) + os.pathsep + env.get('PYTHONPATH', '')
+        env['MLMPC_PROFILE_DIR'] = str(prof_dir)
+    timings = ('lockstep', 'realtime') if args.timing == 'both' else (args.timing,)
+    results = []
+    with tempfile.TemporaryDirectory(prefix='profile_graph_') as tmp:
+        for timing in timings:
+            for run in range(args.runs):
+                r = run_one(args, timing, Path(tmp) / f'{timing}_{run}', env,
+                            f'{timing}{run}')
+                r['run'] = run + 1
+                results.append(r)
+                print(fmt_table([r]).splitlines()[-1], flush=True)
+    print()
+    print(fmt_table(results + medians(results)))
+    for r in results:
+        print(f"\n{r['timing']} run {r['run']}: CPU ms per sample by thread (window)")
+        for key, cpu in sorted(r['threads'].items(), key=lambda kv: -kv[1]):
+            if cpu > 0:
+                print(f"  {key:40s} {1e3 * cpu / r['samples']:7.3f}")
+    for r in results:
+        print(f"{r['timing']} run {r['run']}: error_norms {r['error_norms']} missed "
+              f"{r['missed']} wall {r['wall_s']:.1f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=1))
+    if args.profile:
+        for timing in timings:
+            print_profile(Path(args.profile), f'{timing}0', args.top)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
