@@ -16,8 +16,10 @@ Start-up (imports, discovery, lifecycle) and shutdown are reported apart. Needs
 
 --profile DIR: each node runs under cProfile (a sitecustomize hook put first on
 PYTHONPATH, enabled by MLMPC_PROFILE_DIR; nothing in the nodes changes), its stats go to
-DIR/<node>.<timing>.<pid>.prof and the top functions are printed. cProfile slows the
-nodes down: take the CPU numbers from a run without it.
+DIR/<node>.<timing><run>.<pid>.prof and the top functions are printed; by default
+cProfile times with the main thread's CPU clock (--profile-clock wall: wall time, which
+counts waiting and preemption too). cProfile slows the nodes down: take the CPU numbers
+from a run without it.
 --env KEY=VALUE: set in the campaign's environment (e.g. MLMPC_EXECUTOR=single).
 """
 from __future__ import annotations
@@ -43,8 +45,11 @@ import os, sys
 _dir = os.environ.get('MLMPC_PROFILE_DIR')
 _exe = os.path.basename(sys.argv[0]) if sys.argv and sys.argv[0] else ''
 if _dir and _exe in {nodes!r}:
-    import atexit, cProfile
-    _prof = cProfile.Profile()
+    import atexit, cProfile, time
+    # cpu: the main thread's CPU time (what the node costs); wall: includes waiting and
+    # being preempted by the other processes on the machine
+    _prof = (cProfile.Profile(time.thread_time)
+             if os.environ.get('MLMPC_PROFILE_CLOCK', 'cpu') == 'cpu' else cProfile.Profile())
     def _dump():
         import signal
         _prof.disable()
@@ -267,6 +272,9 @@ def main() -> int:
     ap.add_argument('--env', action='append', default=[], metavar='KEY=VALUE')
     ap.add_argument('--poll', type=float, default=0.05, help='sampling period of /proc (s)')
     ap.add_argument('--profile', metavar='DIR', help='cProfile every node into DIR')
+    ap.add_argument('--profile-clock', choices=('cpu', 'wall'), default='cpu',
+                    help="cProfile's timer: the node's main-thread CPU time (default) or "
+                         'wall time')
     ap.add_argument('--top', type=int, default=30)
     ap.add_argument('--json', metavar='FILE', help='write the raw numbers here')
     args = ap.parse_args()
@@ -282,6 +290,7 @@ def main() -> int:
         (hook / 'sitecustomize.py').write_text(HOOK)
         env['PYTHONPATH'] = str(hook) + os.pathsep + env.get('PYTHONPATH', '')
         env['MLMPC_PROFILE_DIR'] = str(prof_dir)
+        env['MLMPC_PROFILE_CLOCK'] = args.profile_clock
     timings = ('lockstep', 'realtime') if args.timing == 'both' else (args.timing,)
     results = []
     with tempfile.TemporaryDirectory(prefix='profile_graph_') as tmp:

@@ -8,8 +8,10 @@ import signal
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
+
+from mlmpc_ros.executors import make_executor
 
 # SIGHUP: the terminal closed. SIGTERM: a supervisor, or the parent-death signal the
 # launcher arms. Both end the node as Ctrl-C does.
@@ -78,7 +80,7 @@ def _spin(node, keep_going) -> None:
     # of milliseconds, out of the per-sample loop.
     gc.collect()
     gc.freeze()
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     try:
         executor.add_node(node)
         while keep_going() and rclpy.ok():
