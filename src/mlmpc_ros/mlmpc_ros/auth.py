@@ -81,12 +81,18 @@ class CampaignAuth:
         return self.key is not None
 
     def _digest(self, msg) -> str:
-        h = hmac.new(self.key, f'{type(msg).__module__}.{type(msg).__name__}'.encode(),
-                     hashlib.sha256)
-        for name in msg.get_fields_and_field_types():
-            if name != 'mac':
-                _encode(h, getattr(msg, name))
-        return h.hexdigest()
+        # One HMAC over the type name and the fields' encodings, joined: the same bytes,
+        # so the same digest, as feeding them one by one.
+        cls = type(msg)
+        layout = _LAYOUTS.get(cls)
+        if layout is None:
+            layout = _LAYOUTS[cls] = (
+                f'{cls.__module__}.{cls.__name__}'.encode(),
+                tuple(n for n in cls.get_fields_and_field_types() if n != 'mac'))
+        parts = [layout[0]]
+        for name in layout[1]:
+            _encode(parts, getattr(msg, name))
+        return hmac.digest(self.key, b''.join(parts), hashlib.sha256).hex()
 
     def sign(self, msg):
         """Set msg.campaign and msg.mac; returns msg."""
@@ -108,33 +114,61 @@ class CampaignAuth:
         return ''
 
 
-def _encode(h, value) -> None:
-    """Feed one field to the HMAC, type-tagged and length-prefixed so no two different
-    messages encode alike."""
+# message class -> (type name as signed, its fields but mac, in order)
+_LAYOUTS: dict = {}
+# nested message class -> its fields, in order
+_FIELDS: dict = {}
+_PACK_Q = struct.Struct('<Q').pack
+_PACK_D = struct.Struct('<d').pack
+
+
+def _encode(parts: list, value) -> None:
+    """Append one field's encoding to `parts`, type-tagged and length-prefixed so no two
+    different messages encode alike."""
+    t = type(value)  # the exact types first (what rosidl's fields hold), in one lookup
+    if t is float:
+        parts.append(b'd' + _PACK_D(value))
+    elif t is int:
+        parts.append(b'i' + str(value).encode() + b';')
+    elif t is str:
+        data = value.encode('utf-8')
+        parts.append(b's' + _PACK_Q(len(data)) + data)
+    elif t is array.array:
+        parts.append(b'a' + value.typecode.encode() + _PACK_Q(len(value)) + value.tobytes())
+    elif t is bool:
+        parts.append(b'?1' if value else b'?0')
+    else:
+        _encode_other(parts, value)
+
+
+def _encode_other(parts: list, value) -> None:
     if isinstance(value, bool):
-        h.update(b'?1' if value else b'?0')
+        parts.append(b'?1' if value else b'?0')
     elif isinstance(value, int):
-        h.update(b'i' + str(value).encode() + b';')
+        parts.append(b'i' + str(value).encode() + b';')
     elif isinstance(value, float):
-        h.update(b'd' + struct.pack('<d', value))
+        parts.append(b'd' + _PACK_D(value))
     elif isinstance(value, str):
         data = value.encode('utf-8')
-        h.update(b's' + struct.pack('<Q', len(data)) + data)
+        parts.append(b's' + _PACK_Q(len(data)) + data)
     elif isinstance(value, (bytes, bytearray)):
-        h.update(b'b' + struct.pack('<Q', len(value)) + bytes(value))
+        parts.append(b'b' + _PACK_Q(len(value)) + bytes(value))
     elif isinstance(value, array.array):
-        h.update(b'a' + value.typecode.encode() + struct.pack('<Q', len(value))
-                 + value.tobytes())
+        parts.append(b'a' + value.typecode.encode() + _PACK_Q(len(value)) + value.tobytes())
     elif isinstance(value, np.ndarray):
-        h.update(b'n' + value.dtype.str.encode() + struct.pack('<Q', value.size)
-                 + np.ascontiguousarray(value).tobytes())
+        parts.append(b'n' + value.dtype.str.encode() + _PACK_Q(value.size)
+                     + np.ascontiguousarray(value).tobytes())
     elif isinstance(value, (list, tuple)):
-        h.update(b'l' + struct.pack('<Q', len(value)))
+        parts.append(b'l' + _PACK_Q(len(value)))
         for item in value:
-            _encode(h, item)
+            _encode(parts, item)
     elif hasattr(value, 'get_fields_and_field_types'):  # a nested message
-        h.update(b'm')
-        for name in value.get_fields_and_field_types():
-            _encode(h, getattr(value, name))
+        cls = type(value)
+        fields = _FIELDS.get(cls)
+        if fields is None:
+            fields = _FIELDS[cls] = tuple(cls.get_fields_and_field_types())
+        parts.append(b'm')
+        for name in fields:
+            _encode(parts, getattr(value, name))
     else:
         raise TypeError(f'cannot sign a field of type {type(value).__name__}')
