@@ -64,6 +64,12 @@ RECORDED = {
     names.CLOCK: (ClockMsg, 'rosgraph_msgs/msg/Clock', qos.CLOCK_PUB),
     diagnostics.TOPIC: (DiagnosticArray, diagnostics.TYPE_NAME, diagnostics.QOS),  # unsigned
 }
+# The supervisor's timeouts are looked at every TICK_S while one can fall due soon (the
+# graph at start-up, service calls and their retries, a passive learner's counts); while
+# a batch runs, the timer fires when its next timeout is due, and at least every
+# TICK_IDLE_S (samples move that timeout on without the timer being re-armed).
+TICK_S = 0.1
+TICK_IDLE_S = 1.0
 TIMEOUT_PARAMS = {  # parameter -> (Timeouts field, description)
     'service_timeout_s': ('graph_s', 'wall seconds to wait for the plant and MPC services'),
     'call_timeout_s': ('call_s', 'a service call without an answer is sent again after this'),
@@ -139,7 +145,9 @@ class LearnerNode(ManagedNode):
         # Wall (steady) clock: on sim time a ROS-clock timer would never fire before the
         # plant publishes /clock, and the plant only starts when this learner asks it to.
         # The timer only looks at timeouts; everything else happens as messages arrive.
-        self.timer = self.create_timer(0.1, self.on_tick,
+        # Its period follows what can fall due (_tick_period).
+        self.tick_ns = int(TICK_S * 1e9)
+        self.timer = self.create_timer(TICK_S, self.on_tick,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> {self.out_dir}'
                                + ('' if self.supervise else ' (passive: records and '
@@ -203,12 +211,14 @@ class LearnerNode(ManagedNode):
         held, self.held_reports = self.held_reports, []  # recorded now, as if just heard
         for raw in held:
             self.recorders[names.SUPERVISOR_EVENT](raw)
+        self._arm_tick()
 
     def deactivate(self) -> None:
         """Stop supervising: a batch's open log is finished, marked incomplete, and set
         aside as an aborted attempt when this learner (or the next) picks up again."""
         self._close_log('the learner was deactivated mid-batch')
         self.picked_up = False
+        self._arm_tick()
 
     def cleanup(self) -> None:
         self._close_log('the learner was stopped mid-batch')
@@ -343,6 +353,38 @@ class LearnerNode(ManagedNode):
     def _do(self, actions) -> None:
         for a in actions:
             getattr(self, f'_act_{a.kind}')(a)
+        self._arm_tick()
+
+    def _tick_period(self) -> float:
+        """Seconds until the supervisor's tick can change something: TICK_S in every
+        phase with a retry, a call or the graph to watch; in a running batch, until its
+        one timeout (no sample for sample_s, no END for end_s after the last sample, no
+        report for report_s after END), at most TICK_IDLE_S."""
+        if not self.supervise:
+            return TICK_S
+        phase = self.sup.phase
+        if not self.active or phase in (Phase.DONE, Phase.FAILED):
+            return TICK_IDLE_S
+        if phase != Phase.RUNNING:
+            return TICK_S
+        r, t = self.sup.record, self.sup.t
+        if not r.all_samples():
+            due = r.last_at + t.sample_s
+        elif r.end_at is None:
+            due = r.last_at + t.end_s
+        else:
+            due = r.end_at + t.report_s
+        return min(max(due - time.monotonic(), TICK_S), TICK_IDLE_S)
+
+    def _arm_tick(self) -> None:
+        """The tick timer at _tick_period from now, if that changed its period."""
+        if not self.configured:
+            return
+        ns = int(self._tick_period() * 1e9)
+        if abs(ns - self.tick_ns) > 1_000_000:
+            self.tick_ns = ns
+            self.timer.timer_period_ns = ns
+            self.timer.reset()
 
     def _graph_ready(self) -> bool:
         """Services up and the sample topics wired: plant -> (MPC, learner) and
