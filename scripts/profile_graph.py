@@ -18,8 +18,9 @@ Start-up (imports, discovery, lifecycle) and shutdown are reported apart. Needs
 PYTHONPATH, enabled by MLMPC_PROFILE_DIR; nothing in the nodes changes), its stats go to
 DIR/<node>.<timing><run>.<pid>.prof and the top functions are printed; by default
 cProfile times with the main thread's CPU clock (--profile-clock wall: wall time, which
-counts waiting and preemption too). cProfile slows the nodes down: take the CPU numbers
-from a run without it.
+counts waiting and preemption too); --profile-window: only the window (the nodes'
+profilers are switched on and off with SIGUSR1 / SIGUSR2). cProfile slows the nodes
+down: take the CPU numbers from a run without it.
 --env KEY=VALUE: set in the campaign's environment (e.g. MLMPC_EXECUTOR=single).
 """
 from __future__ import annotations
@@ -29,6 +30,7 @@ import json
 import os
 import pstats
 import resource
+import signal
 import statistics
 import subprocess
 import sys
@@ -58,7 +60,12 @@ if _dir and _exe in {nodes!r}:
         _tag = os.environ.get('MLMPC_PROFILE_TAG', 'run')
         _prof.dump_stats(os.path.join(_dir, f'{{_exe}}.{{_tag}}.{{os.getpid()}}.prof'))
     atexit.register(_dump)
-    _prof.enable()
+    if os.environ.get('MLMPC_PROFILE_WINDOW'):  # only between SIGUSR1 and SIGUSR2
+        import signal
+        signal.signal(signal.SIGUSR1, lambda *_: _prof.enable())
+        signal.signal(signal.SIGUSR2, lambda *_: _prof.disable())
+    else:
+        _prof.enable()
 '''.format(nodes=NODES)
 
 
@@ -148,6 +155,17 @@ class Sampler:
 
     per_thread = True
 
+    def signal_nodes(self, signum, env) -> None:
+        """--profile-window: start or stop the nodes' profilers."""
+        if not env.get('MLMPC_PROFILE_WINDOW'):
+            return
+        for pid, role in self.roles.items():
+            if role != 'launcher' and self.last.get(pid) is not None:
+                try:
+                    os.kill(pid, signum)
+                except OSError:
+                    pass
+
     def by_thread(self) -> dict[str, float]:
         """CPU seconds per 'role: thread kind' so far."""
         out: dict[str, float] = {}
@@ -188,8 +206,10 @@ def run_one(args, timing: str, out: Path, env: dict, tag: str) -> dict:
         now = time.monotonic()
         if 'start' not in marks and (first.exists() or (out / 'batch_001.mcap').exists()):
             marks['start'] = (now, sampler.by_role(), sampler.by_thread())
+            sampler.signal_nodes(signal.SIGUSR1, env)
         if 'start' in marks and 'end' not in marks and last.exists():
             marks['end'] = (now, sampler.by_role(), sampler.by_thread())
+            sampler.signal_nodes(signal.SIGUSR2, env)
         time.sleep(args.poll)
     output = proc.stdout.read()
     wall = time.monotonic() - t0
@@ -275,6 +295,9 @@ def main() -> int:
     ap.add_argument('--profile-clock', choices=('cpu', 'wall'), default='cpu',
                     help="cProfile's timer: the node's main-thread CPU time (default) or "
                          'wall time')
+    ap.add_argument('--profile-window', action='store_true',
+                    help='profile only the window (batch 1 pushed .. last batch learned), '
+                         'not start-up and shutdown')
     ap.add_argument('--top', type=int, default=30)
     ap.add_argument('--json', metavar='FILE', help='write the raw numbers here')
     args = ap.parse_args()
@@ -291,6 +314,8 @@ def main() -> int:
         env['PYTHONPATH'] = str(hook) + os.pathsep + env.get('PYTHONPATH', '')
         env['MLMPC_PROFILE_DIR'] = str(prof_dir)
         env['MLMPC_PROFILE_CLOCK'] = args.profile_clock
+        if args.profile_window:
+            env['MLMPC_PROFILE_WINDOW'] = '1'
     timings = ('lockstep', 'realtime') if args.timing == 'both' else (args.timing,)
     results = []
     with tempfile.TemporaryDirectory(prefix='profile_graph_') as tmp:
