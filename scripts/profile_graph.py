@@ -13,6 +13,7 @@ Start-up (imports, discovery, lifecycle) and shutdown are reported apart. Needs
     python scripts/profile_graph.py                        # lockstep and realtime, 1 run each
     python scripts/profile_graph.py --timing lockstep --runs 3
     python scripts/profile_graph.py --profile /tmp/prof    # also cProfile each node
+    python scripts/profile_graph.py --before dae7a8d --runs 3   # against an older revision
 
 --profile DIR: each node runs under cProfile (a sitecustomize hook put first on
 PYTHONPATH, enabled by MLMPC_PROFILE_DIR; nothing in the nodes changes), its stats go to
@@ -232,39 +233,77 @@ def run_one(args, timing: str, out: Path, env: dict, tag: str) -> dict:
     }
 
 
+ROLES = ('plant', 'mpc', 'learner', 'launcher')
+
+
+def per_sample(r: dict) -> dict:
+    """CPU ms per sample of one run (or of a median row)."""
+    per = {role: 1e3 * r['window'][role] / r['samples'] for role in ROLES}
+    per['nodes'] = per['plant'] + per['mpc'] + per['learner']
+    per['all'] = per['nodes'] + per['launcher']
+    return per
+
+
 def fmt_table(results: list[dict]) -> str:
-    roles = ('plant', 'mpc', 'learner', 'launcher')
-    lines = ['| timing | run | samples | window s | ' + ' | '.join(f'{r} ms/sample' for r in roles)
+    lines = ['| code | timing | run | samples | window s | '
+             + ' | '.join(f'{r} ms/sample' for r in ROLES)
              + ' | nodes ms/sample | all ms/sample | nodes % core | start-up CPU s (nodes) |'
              + ' total CPU s (rusage) |',
-             '| --- ' * (10 + len(roles)) + '|']
-    for i, r in enumerate(results):
-        per = {role: 1e3 * r['window'][role] / r['samples'] for role in roles}
-        nodes = per['plant'] + per['mpc'] + per['learner']
+             '| --- ' * (11 + len(ROLES)) + '|']
+    for r in results:
+        per = per_sample(r)
         share = 100 * sum(r['window'][x] for x in ('plant', 'mpc', 'learner')) / r['window_s']
         startup = sum(r['startup'][x] for x in ('plant', 'mpc', 'learner'))
-        lines.append(f"| {r['timing']} | {r.get('run', i + 1)} | {r['samples']} | "
+        lines.append(f"| {r['code']} | {r['timing']} | {r['run']} | {r['samples']} | "
                      f"{r['window_s']:.1f} | "
-                     + ' | '.join(f'{per[role]:.2f}' for role in roles)
-                     + f' | {nodes:.2f} | {nodes + per["launcher"]:.2f} | {share:.1f} | '
+                     + ' | '.join(f'{per[role]:.2f}' for role in ROLES)
+                     + f" | {per['nodes']:.2f} | {per['all']:.2f} | {share:.1f} | "
                      f"{startup:.2f} | {r['rusage_all_s']:.2f} |")
     return '\n'.join(lines)
 
 
+def groups(results: list[dict]) -> dict:
+    out: dict = {}
+    for r in results:
+        out.setdefault((r['code'], r['timing']), []).append(r)
+    return out
+
+
 def medians(results: list[dict]) -> list[dict]:
     out = []
-    for timing in dict.fromkeys(r['timing'] for r in results):
-        rs = [r for r in results if r['timing'] == timing]
+    for (code, timing), rs in groups(results).items():
         if len(rs) < 2:
             continue
-        med = {'timing': timing, 'run': 'median', 'samples': rs[0]['samples'],
+        med = {'code': code, 'timing': timing, 'run': 'median', 'samples': rs[0]['samples'],
                'window_s': statistics.median(r['window_s'] for r in rs),
                'rusage_all_s': statistics.median(r['rusage_all_s'] for r in rs)}
-        for key in ('window', 'startup'):
-            med[key] = {role: statistics.median(r[key][role] for r in rs) for role in rs[0][key]}
-        # per-sample medians: window CPU scaled so that / samples gives the median
+        for key in ('window', 'startup', 'threads'):
+            names = set().union(*(r[key] for r in rs))
+            med[key] = {n: statistics.median(r[key].get(n, 0.0) for r in rs) for n in names}
         out.append(med)
     return out
+
+
+def ratios(rows: list[dict]) -> list[str]:
+    """before / after of the (median) rows, per timing and process."""
+    by = {(r['code'], r['timing']): per_sample(r) for r in rows}
+    lines = []
+    for timing in dict.fromkeys(r['timing'] for r in rows):
+        if ('before', timing) in by and ('after', timing) in by:
+            b, a = by[('before', timing)], by[('after', timing)]
+            lines.append(f'{timing}: before / after ' + ', '.join(
+                f'{k} {b[k] / a[k]:.2f}' for k in (*ROLES, 'nodes', 'all') if a[k] > 0))
+    return lines
+
+
+def export_before(rev: str, dest: Path) -> str:
+    """The node packages of git revision `rev` in `dest`; their PYTHONPATH entries."""
+    pkgs = ('mlmpc_ros', 'mlmpc_plant', 'mlmpc_controller', 'mlmpc_learner')
+    archive = subprocess.run(['git', '-C', str(REPO), 'archive', rev,
+                              *[f'src/{p}/{p}' for p in pkgs]],
+                             check=True, capture_output=True).stdout
+    subprocess.run(['tar', '-x', '-C', str(dest)], input=archive, check=True)
+    return os.pathsep.join(str(dest / 'src' / p) for p in pkgs)
 
 
 def print_profile(prof_dir: Path, tag: str, top: int) -> None:
@@ -300,6 +339,10 @@ def main() -> int:
                          'not start-up and shutdown')
     ap.add_argument('--top', type=int, default=30)
     ap.add_argument('--json', metavar='FILE', help='write the raw numbers here')
+    ap.add_argument('--before', metavar='REV',
+                    help='also run the nodes as of git revision REV (its mlmpc_ros, '
+                         'mlmpc_plant, mlmpc_controller and mlmpc_learner first on '
+                         'PYTHONPATH), interleaved with this tree, and print the ratios')
     args = ap.parse_args()
 
     env = dict(os.environ)
@@ -319,23 +362,36 @@ def main() -> int:
     timings = ('lockstep', 'realtime') if args.timing == 'both' else (args.timing,)
     results = []
     with tempfile.TemporaryDirectory(prefix='profile_graph_') as tmp:
+        codes = {'after': env}
+        if args.before:
+            # the nodes as of that revision: its packages first on PYTHONPATH
+            before = dict(env)
+            before['PYTHONPATH'] = (export_before(args.before, Path(tmp))
+                                    + os.pathsep + env.get('PYTHONPATH', ''))
+            codes = {'before': before, 'after': env}
         for timing in timings:
             for run in range(args.runs):
-                r = run_one(args, timing, Path(tmp) / f'{timing}_{run}', env,
-                            f'{timing}{run}')
-                r['run'] = run + 1
-                results.append(r)
-                print(fmt_table([r]).splitlines()[-1], flush=True)
+                for code, code_env in codes.items():  # interleaved: the load drifts
+                    r = run_one(args, timing, Path(tmp) / f'{code}_{timing}_{run}', code_env,
+                                f'{timing}{run}' + ('' if code == 'after' else '.before'))
+                    r['run'], r['code'] = run + 1, code if args.before else 'this tree'
+                    results.append(r)
+                    print(fmt_table([r]).splitlines()[-1], flush=True)
+    rows = results + medians(results)
     print()
-    print(fmt_table(results + medians(results)))
-    for r in results:
-        print(f"\n{r['timing']} run {r['run']}: CPU ms per sample by thread (window)")
+    print(fmt_table(rows))
+    summary = [r for r in rows if r['run'] == 'median'] or results
+    for line in ratios(summary):
+        print(line)
+    for r in summary:
+        print(f"\n{r['code']} {r['timing']} run {r['run']}: CPU ms per sample by thread "
+              '(window)')
         for key, cpu in sorted(r['threads'].items(), key=lambda kv: -kv[1]):
-            if cpu > 0:
+            if 1e3 * cpu / r['samples'] >= 0.01:
                 print(f"  {key:40s} {1e3 * cpu / r['samples']:7.3f}")
     for r in results:
-        print(f"{r['timing']} run {r['run']}: error_norms {r['error_norms']} missed "
-              f"{r['missed']} wall {r['wall_s']:.1f} s")
+        print(f"{r['code']} {r['timing']} run {r['run']}: error_norms {r['error_norms']} "
+              f"missed {r['missed']} wall {r['wall_s']:.1f} s")
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     if args.profile:
