@@ -8,8 +8,10 @@ import signal
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
+
+from mlmpc_ros.executors import make_executor
 
 # SIGHUP: the terminal closed. SIGTERM: a supervisor, or the parent-death signal the
 # launcher arms. Both end the node as Ctrl-C does.
@@ -101,7 +103,7 @@ def _spin(nodes, keep_going) -> None:
     # of milliseconds, out of the per-sample loop.
     gc.collect()
     gc.freeze()
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     try:
         for node in nodes:
             executor.add_node(node)
