@@ -19,7 +19,7 @@ import json
 import signal
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
@@ -118,13 +118,15 @@ def _wall_iso(t: float) -> str:
 class GraphUnit:
     """One batch unit the launcher runs: its name ('' : the single campaign, at the root
     namespace; else its namespace, e.g. 'unit_01'), config, folder and identity.
-    progress(batch, n_batches, entry) is called as each of its batches is learned."""
+    progress(batch, n_batches, entry) is called as each of its batches is learned;
+    node_params: this unit's own node parameters, over the graph's."""
     name: str
     cfg: dict
     out_dir: Path
     campaign: Campaign
     resume: bool = False
     progress: object = None
+    node_params: dict = field(default_factory=dict)
 
     @property
     def config_file(self) -> Path:
@@ -361,8 +363,9 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
 def _process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> list[str]:
     """A node's own executable; or a unit container with a spec of the nodes it hosts."""
     def ros_args(unit: GraphUnit) -> list[str]:
-        return node_ros_args(proc.role, unit.config_file, unit.out_dir, params,
-                             unit.campaign, managed=True)
+        own = {proc.role: {**params.get(proc.role, {}), **unit.node_params.get(proc.role, {})}}
+        return node_ros_args(proc.role, unit.config_file, unit.out_dir, own, unit.campaign,
+                             managed=True)
     if not proc.container:
         (unit_name,) = proc.units
         return [executable(*GRAPH[proc.role]), '--ros-args', *ros_args(units[unit_name])]

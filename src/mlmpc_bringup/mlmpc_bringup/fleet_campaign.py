@@ -107,13 +107,18 @@ def run_fleet_ros(plans, folders: dict, out: Path, spec: FleetSpec, progress, **
     """Every unit not complete yet through one graph (campaign.run_graph); returns its
     result. graph: run_graph's options (node_params, respawn, deployment, ...)."""
     from .campaign import GraphUnit, run_graph
+    plant = (graph.get('node_params') or {}).get('plant', {})
+    # on the wall clock, unit i of N samples at phase i/N of the period: a host's work
+    # is spread over the period instead of arriving from every unit at once
+    spread = plant.get('timing_mode') == 'realtime' and 'sample_phase' not in plant
     units = []
-    for p in plans:
+    for i, p in enumerate(plans):
         plan = folders[p.name]
         if plan.mode == 'complete':
             continue
+        own = {'plant': {'sample_phase': i / len(plans)}} if spread else {}
         units.append(GraphUnit(p.name, plan.cfg, plan.out_dir, prepare(plan), plan.resume,
-                               lambda b, n, e, name=p.name: progress(name, b, n, e)))
+                               lambda b, n, e, name=p.name: progress(name, b, n, e), own))
     if not units:
         return {'units': {}, 'wall_s': 0.0, 'exit_codes': {}}
     n_batches = max(int(u.cfg['batches']) for u in units)

@@ -75,6 +75,7 @@ class MpcNode(ManagedNode):
         # The model batch 1 runs on if no update arrives in time: the method's initial one.
         self.model = make_learner(self.cfg).initial_model()
         self.pending = None  # (model, u_prev, run): accepted, waits for its run to start
+        self.prepared = None  # the run the controller's batch was started for already
         self.run = None  # (batch, attempt) running or last run; None before the first
         self.expected_batch = 1  # before the first run: where the learner says we stand
         self.synced = False
@@ -149,7 +150,7 @@ class MpcNode(ManagedNode):
             self.get_logger().error(f'model from the learner refused: {reason}')
             return
         self.synced = True
-        self.pending = (model_from_msg(res.model), memory_from_msg(res.model), run)
+        self._accept(model_from_msg(res.model), memory_from_msg(res.model), run)
         if res.running:  # rejoin the batch in progress at the plant's next sample
             self._begin(run)
             self.joined_at = -1
@@ -184,10 +185,24 @@ class MpcNode(ManagedNode):
                 self.drops.add('update_model', reason)
             self.get_logger().warn(f'model update rejected: {reason}')
         else:
-            self.pending = (model_from_msg(msg), memory_from_msg(msg), run)
+            self._accept(model_from_msg(msg), memory_from_msg(msg), run)
         response.accepted, response.reason = not reason, reason
         response.pending_batch = self.pending[2][0] if self.pending is not None else 0
         return response
+
+    def _accept(self, model, u_prev, run) -> None:
+        """An accepted model and memory wait for their run. Between batches the batch's QP
+        tables are built now (MlMpc.start_batch, ~15 ms), not in the sample 0 callback:
+        in a container that hosts the MPCs of many units, those would queue up there."""
+        self.pending, self.prepared = (model, u_prev, run), None
+        if not self.batch_open:
+            self._start_controller(model, u_prev)
+            self.prepared = run
+
+    def _start_controller(self, model, u_prev) -> None:
+        if u_prev is not None:
+            self.controller.set_memory(u_prev)
+        self.controller.start_batch(model)
 
     def _later_run(self, batch: int, attempt: int) -> bool:
         return self.sequence.run is None or (batch, attempt) > self.sequence.run
@@ -196,15 +211,15 @@ class MpcNode(ManagedNode):
         """Start the controller on `run`'s model: the accepted one, else the old one kept."""
         if self.batch_open:  # the previous run ended without its last sample
             self.controller.end_batch()
-        u_prev = None
+        u_prev, prepared = None, False
         if self.pending is not None and self.pending[2] == run:
             self.model, u_prev, _ = self.pending
+            prepared = self.prepared == run
         else:
             self.model = self.model.copy(batch=run[0])
-        self.pending = None
-        if u_prev is not None:
-            self.controller.set_memory(u_prev)
-        self.controller.start_batch(self.model)
+        self.pending = self.prepared = None
+        if not prepared:
+            self._start_controller(self.model, u_prev)
         self.run, self.batch_open, self.samples, self.joined_at = run, True, 0, None
         self.sequence.follow(run)
 

@@ -10,7 +10,10 @@ Timing modes (parameter `timing_mode`):
   before integrating to k+1. If none arrives within `input_timeout_s` of wall time it applies
   its safe input and counts a missed sample. Same seed, same numbers as the offline loop.
 - realtime: a wall timer advances one sample every dt / rate_factor; a sample whose input
-  had not arrived by then gets the safe input and is counted as missed.
+  had not arrived by then gets the safe input and is counted as missed. `sample_phase` in
+  [0, 1) puts the samples at that fraction of the sample period on the wall clock (a batch
+  begins at the next such instant): units that share a control host then spread their
+  samples over the period instead of all sampling at once.
 
 Safe input (`safe_input`): 'hold' keeps the last applied input; a number moves towards that
 value as fast as the delta u bounds allow, inside the input bounds.
@@ -59,6 +62,14 @@ def parse_safe_input(value: str, u_min: float, u_max: float):
     return u
 
 
+def phase_delay(phase: float, period: float, now: float) -> float:
+    """Wall seconds from `now` (epoch s) to the next instant at `phase` of the period
+    (0 for a phase < 0: no phase)."""
+    if phase < 0:
+        return 0.0
+    return (phase * period - now) % period
+
+
 class PlantNode(ManagedNode):
     def __init__(self, **node_options):
         super().__init__('plant', 'plant', **node_options)
@@ -67,6 +78,9 @@ class PlantNode(ManagedNode):
         declare(self, 'input_timeout_s', 5.0,
                 'lockstep: wall seconds to wait for an input before applying the safe one')
         declare(self, 'rate_factor', 1.0, 'realtime: sim seconds per wall second')
+        declare(self, 'sample_phase', -1.0, 'realtime: where in the sample period, as a '
+                'fraction in [0, 1) of the wall clock, the samples fall; < 0: wherever the '
+                'batch starts')
         declare(self, 'min_measurement_subscribers', 2,
                 'a batch starts only once this many readers (MPC, learner) are matched on '
                 'the measurement topic, so sample 0 reaches them')
@@ -87,6 +101,8 @@ class PlantNode(ManagedNode):
             'rate_factor': (lambda v: v > 0 and not self.running,
                             'must be > 0, and not changed mid-batch'),
             'min_measurement_subscribers': (lambda v: v >= 0, 'must be >= 0'),
+            'sample_phase': (lambda v: v < 1.0, 'must be < 1 (a fraction of the period; < 0: '
+                             'off)'),
             'safe_input': (safe_ok, "must be 'hold' or a number inside the input bounds"),
         }
         self.running = False
@@ -213,18 +229,34 @@ class PlantNode(ManagedNode):
         self.u_fresh = None
         self.running = True
         theta = float(self.plant.theta)  # NaN where the plant knows it only at the end
-        self._event(BatchEvent.START, json.dumps({
-            'scenario': scenario, 'theta': theta if np.isfinite(theta) else None}))
-        self._publish(m0, None, Measurement.INPUT_NONE)
+        start = json.dumps({'scenario': scenario,
+                            'theta': theta if np.isfinite(theta) else None})
         self.lockstep = self.get_parameter('timing_mode').value == 'lockstep'
         if not self.lockstep:
             period = self.sample_seconds / self.get_parameter('rate_factor').value
-            self.timer = self.create_timer(period, self.on_realtime_tick, clock=self.wall)
-        else:  # fires only when an input is late: reset at every measurement
-            self.timer = self.create_timer(self.get_parameter('input_timeout_s').value,
-                                           self.on_input_timeout, clock=self.wall)
+            delay = phase_delay(self.get_parameter('sample_phase').value, period, time.time())
+            if delay > 0.0:  # the batch begins at the unit's phase
+                self.timer = self.create_timer(
+                    delay, lambda: self._begin(start, m0, period), clock=self.wall)
+            else:
+                self._begin(start, m0, period)
+        else:
+            self._begin(start, m0)
         response.accepted, response.reason = True, ''
         return response
+
+    def _begin(self, start: str, m0, period: float | None = None) -> None:
+        """START and sample 0; then the realtime tick every period, or (lockstep) the
+        timeout that fires only when an input is late (reset at every measurement)."""
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+        self._event(BatchEvent.START, start)
+        self._publish(m0, None, Measurement.INPUT_NONE)
+        if period is not None:
+            self.timer = self.create_timer(period, self.on_realtime_tick, clock=self.wall)
+        else:
+            self.timer = self.create_timer(self.get_parameter('input_timeout_s').value,
+                                           self.on_input_timeout, clock=self.wall)
 
     def _sim_seconds(self, k: int) -> float:
         # batches follow each other on one continuous sim clock
