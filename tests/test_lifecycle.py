@@ -46,6 +46,21 @@ def test_plan_configures_when_up_and_activates_in_order():
     assert plan.all_active() and not plan.failed()
 
 
+def test_plan_activates_nothing_before_every_node_is_configured():
+    order = ['unit_01/plant', 'unit_02/plant', 'unit_01/mpc', 'unit_02/mpc']
+    plan = LifecyclePlan(order, 0.0)
+    up = dict.fromkeys(order, True)
+    plan.requests(0.1, up.get)
+    for name in order:
+        plan.state_answer(name, 'unconfigured', 0.2)
+    for name in order[:3]:
+        assert plan.transition_answer(name, 'configure', True, 0.3) == []
+    assert plan.requests(0.4, up.get) == [] and plan.stage('unit_01/plant') == Stage.HELD
+    # the last one configured: the first in the order goes on, the others in turn
+    assert plan.transition_answer('unit_02/mpc', 'configure', True, 0.5) == []
+    assert _calls(plan.requests(0.6, up.get)) == [('unit_01/plant', 'activate')]
+
+
 def test_plan_reports_a_refused_transition_and_a_node_that_never_comes_up():
     plan = LifecyclePlan(GRAPH, 0.0, wait_s=5.0)
     plan.requests(0.1, lambda name: name == 'plant')

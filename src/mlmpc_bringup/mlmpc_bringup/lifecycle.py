@@ -46,10 +46,14 @@ class LifecycleManager:
     again; in a fleet of 64 units they would be some 400 entities that every wake-up of
     the launcher's executor walks through."""
 
-    def __init__(self, ros_node, order, notify, *, wait_s: float = 60.0,
-                 call_s: float = 2.0):
+    def __init__(self, ros_node, order, notify, *, wait_s: float | None = None,
+                 call_s: float = 2.0, gate=None):
+        """wait_s: how long a node may take to come up; default 60 s, and 1 s per node
+        of a larger graph (a fleet's discovery and configures take longer)."""
         self.ros, self.notify = ros_node, notify
-        self.plan = LifecyclePlan(order, time.monotonic(), wait_s=wait_s, call_s=call_s)
+        wait_s = max(60.0, 1.0 * len(order)) if wait_s is None else wait_s
+        self.plan = LifecyclePlan(order, time.monotonic(), wait_s=wait_s, call_s=call_s,
+                                  gate=gate)
         self.clients: dict = {}  # node -> (get_state, change_state), while needed
         self.watching: dict = {}  # unit -> its /diagnostics subscription, while needed
         self.in_flight: dict = {}  # node -> the future of its last call
@@ -132,7 +136,10 @@ class LifecycleManager:
     def _send(self, requests) -> None:
         for r in requests:
             last = self.in_flight.get(r.node)
-            if last is not None and not last.done():  # given up on: through new clients
+            if last is not None and not last.done() and r.node in self.replaced:
+                # given up on: a replaced node's old services may have taken it, so
+                # through new clients (at launch there are none, and new clients would
+                # only restart the discovery a large fleet is still busy with)
                 self._renew_clients(r.node)
             get_state, change_state = self.clients[r.node]
             if r.call == 'get_state':

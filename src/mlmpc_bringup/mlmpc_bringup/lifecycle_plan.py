@@ -3,9 +3,9 @@
 The launcher brings its managed nodes to `active` as nav2's lifecycle manager does:
 each node's state is asked first (a node may already be further), then `configure`
 and `activate` are requested, one call at a time per node. Nodes are configured as soon
-as their services are up; at launch they are activated in the plan's order (plant, MPC,
-learner: the learner starts the campaign on activation, so the others must be taking
-part by then). A node added later (a respawned one) is brought up on its own, at once.
+as their services are up; at launch, once every node is configured, they are activated
+in the plan's order (plant, MPC, learner: the learner starts the campaign on activation,
+so the others must be taking part by then). A node added later (a respawned one) is brought up on its own, at once.
 
 A call unanswered after `call_s` is sent again as get_state (in case a transition went
 through; the launcher sends it through a new client: a replaced node's old services can
@@ -53,8 +53,12 @@ class NodeBringUp:
 
 
 class LifecyclePlan:
-    def __init__(self, order, now: float, *, wait_s: float = 60.0, call_s: float = 2.0):
+    def __init__(self, order, now: float, *, wait_s: float = 60.0, call_s: float = 2.0,
+                 gate=None):
+        """gate(name) -> bool: a further condition for activating a node at launch (a
+        fleet starts its units one after the other: campaign.run_graph)."""
         self.order = list(order)
+        self.gate = gate
         self.wait_s, self.call_s = float(wait_s), float(call_s)
         self.nodes = {name: NodeBringUp(name, now, ordered=True) for name in self.order}
 
@@ -86,11 +90,22 @@ class LifecyclePlan:
         n.stage, n.call, n.sent_at = stage, call, now
         return Request(n.name, call)
 
+    def _configured(self, n: NodeBringUp) -> bool:
+        return n.stage in (Stage.HELD, Stage.ACTIVE) or (n.stage == Stage.CALLING
+                                                          and n.call == 'activate')
+
     def _may_activate(self, n: NodeBringUp) -> bool:
         if not n.ordered:
             return True
+        # every node configured first: a configure (reading the config, building the
+        # QP) is seconds of CPU in a fleet's containers, and must not overlap the first
+        # batches of the units activated before it
+        if not all(name == n.name or self._configured(self.nodes[name])
+                   for name in self.order):
+            return False
         before = self.order[:self.order.index(n.name)]
-        return all(self.nodes[b].stage == Stage.ACTIVE for b in before)
+        return all(self.nodes[b].stage == Stage.ACTIVE for b in before) \
+            and (self.gate is None or self.gate(n.name))
 
     # --- what came back --------------------------------------------------------------
     def state_answer(self, name: str, state: str, now: float) -> list[Request]:

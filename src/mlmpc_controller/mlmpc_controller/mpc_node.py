@@ -192,8 +192,9 @@ class MpcNode(ManagedNode):
 
     def _accept(self, model, u_prev, run) -> None:
         """An accepted model and memory wait for their run. Between batches the batch's QP
-        tables are built now (MlMpc.start_batch, ~15 ms), not in the sample 0 callback:
-        in a container that hosts the MPCs of many units, those would queue up there."""
+        tables are built now (MlMpc.start_batch, ~15 ms), not in the sample 0 callback,
+        where in a container hosting the MPCs of many units they would hold up the other
+        units' samples."""
         self.pending, self.prepared = (model, u_prev, run), None
         if not self.batch_open:
             self._start_controller(model, u_prev)

@@ -18,6 +18,8 @@ cleanup() for its own state, and health_values() for its /diagnostics values.
 """
 from __future__ import annotations
 
+from lifecycle_msgs.msg import Transition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.publisher import Publisher
 from rclpy.service import Service
@@ -30,8 +32,17 @@ from mlmpc_ros import names
 from mlmpc_ros.diagnostics import DiagnosticsPublisher
 from mlmpc_ros.params import declare, declare_auth_params, declare_config_params
 
+RCLError = _rclpy.RCLError
 FAILURE = TransitionCallbackReturn.FAILURE
 SUCCESS = TransitionCallbackReturn.SUCCESS
+# transition id (lifecycle_msgs/Transition) -> the primary state it leads to
+GOAL_STATE = {Transition.TRANSITION_CONFIGURE: 'inactive',
+              Transition.TRANSITION_CLEANUP: 'unconfigured',
+              Transition.TRANSITION_ACTIVATE: 'active',
+              Transition.TRANSITION_DEACTIVATE: 'inactive',
+              Transition.TRANSITION_UNCONFIGURED_SHUTDOWN: 'finalized',
+              Transition.TRANSITION_INACTIVE_SHUTDOWN: 'finalized',
+              Transition.TRANSITION_ACTIVE_SHUTDOWN: 'finalized'}
 
 
 class ManagedNode(LifecycleNode):
@@ -71,6 +82,23 @@ class ManagedNode(LifecycleNode):
         return {}
 
     # --- lifecycle callbacks -----------------------------------------------------------
+    def _LifecycleNodeMixin__change_state(self, transition_id: int):
+        """rclpy's transition step, for a transition the current state does not have
+        (a request that came twice, one of them late): rclpy raises that out of the
+        change_state service and ends the process. Here it is answered: success if the
+        node already is where the transition leads (the first request got it there),
+        refused otherwise."""
+        try:
+            return super()._LifecycleNodeMixin__change_state(transition_id)
+        except RCLError as exc:
+            if 'not registered' not in str(exc):
+                raise
+        state = self.lifecycle_state
+        done = GOAL_STATE.get(transition_id) == state
+        self.get_logger().warn(f'transition {transition_id} requested in state {state!r}: '
+                               + ('already there' if done else 'not one of its transitions'))
+        return SUCCESS if done else FAILURE
+
     @property
     def lifecycle_state(self) -> str:
         return self._state_machine.current_state[1]
