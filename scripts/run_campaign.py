@@ -45,6 +45,31 @@ def say(text: str, stream=None) -> None:
         os.close(devnull)
 
 
+def graph_missing() -> bool:
+    """ROS mode without a built workspace: said, before the folder is touched."""
+    try:
+        import mlmpc_bringup.campaign  # noqa: F401
+    except ImportError as exc:
+        print(f'ROS mode needs the built workspace: run scripts/setup.sh and '
+              f'source scripts/env.sh ({exc})', file=sys.stderr)
+        return True
+    return False
+
+
+def through_graph(label: str, run):
+    """ROS mode: (run(), None), or (None, the exit code) once what stopped it is said."""
+    from mlmpc_bringup.campaign import CampaignFailed, Interrupted
+    try:
+        return run(), None
+    except CampaignFailed as exc:
+        say(f'{label} failed: {exc}', sys.stderr)
+        return None, exc.exit_code
+    except Interrupted as exc:
+        say(f'interrupted: {exc.signal_name}: all nodes stopped; finished batch logs are '
+            f'complete')
+        return None, exc.exit_code
+
+
 def parse_node_params(ap, args) -> dict:
     node_params = {'plant': {'timing_mode': args.timing}}
     if args.rate_factor is not None:
@@ -77,6 +102,9 @@ def run_fleet(ap, args, deployment) -> int:
             spec = replace(spec, **{field: value})
     if spec.nodes_per_process < 1 or spec.seed < 0:
         ap.error('--nodes-per-process must be >= 1 and --fleet-seed >= 0')
+    if not args.offline and graph_missing():
+        return 2
+    node_params = None if args.offline else parse_node_params(ap, args)
     out = Path(args.out).resolve()
     try:
         plans = plan_fleet(args.config, args.set, spec.units, seed=spec.seed, draw=spec.draw,
@@ -107,25 +135,12 @@ def run_fleet(ap, args, deployment) -> int:
             return 2
         extra = {'mode': 'offline'}
     else:
-        try:
-            from mlmpc_bringup.campaign import CampaignFailed, Interrupted
-        except ImportError as exc:
-            print(f'ROS mode needs the built workspace: run scripts/setup.sh and '
-                  f'source scripts/env.sh ({exc})', file=sys.stderr)
-            return 2
-        try:
-            result = run_fleet_ros(
-                plans, folders, out, spec, progress, node_params=parse_node_params(ap, args),
-                respawn=not args.no_respawn, max_restarts=args.max_restarts, notify=say,
-                deployment=deployment if deployment is not None and deployment.placed
-                else None)
-        except CampaignFailed as exc:
-            say(f'fleet failed: {exc}', sys.stderr)
-            return exc.exit_code
-        except Interrupted as exc:
-            say(f'interrupted: {exc.signal_name}: all nodes stopped; finished batch logs are '
-                f'complete')
-            return exc.exit_code
+        result, code = through_graph('fleet', lambda: run_fleet_ros(
+            plans, folders, out, spec, progress, node_params=node_params,
+            respawn=not args.no_respawn, max_restarts=args.max_restarts, notify=say,
+            deployment=deployment if deployment is not None and deployment.placed else None))
+        if code is not None:
+            return code
         failed = {u: d['error'] for u, d in result['units'].items() if 'error' in d}
         extra = {'mode': 'ros', 'exit_codes': result['exit_codes'],
                  'restarts': {u: d['restarts'] for u, d in result['units'].items()}}
@@ -260,11 +275,7 @@ def main(argv=None) -> int:
             print(f'error: {exc}', file=sys.stderr)
             return 2
     else:
-        try:
-            from mlmpc_bringup.campaign import CampaignFailed, Interrupted, run_ros
-        except ImportError as exc:
-            print(f'ROS mode needs the built workspace: run scripts/setup.sh and '
-                  f'source scripts/env.sh ({exc})', file=sys.stderr)
+        if graph_missing():
             return 2
         node_params = parse_node_params(ap, args)
         try:
@@ -276,19 +287,16 @@ def main(argv=None) -> int:
             last = max(plan.done, default=0)
             print(f'resuming campaign {campaign.campaign_id} in {plan.out_dir} after batch '
                   f'{last} ({len(plan.done)} of {cfg["batches"]} done)', flush=True)
-        try:
-            campaign = run_ros(cfg, out, node_params=node_params, progress=print_progress,
-                               campaign=campaign, resume=plan.resume,
-                               respawn=not args.no_respawn, max_restarts=args.max_restarts,
-                               notify=say, hmi_port=args.hmi_port if args.hmi else None,
-                               deployment=deployment)
-        except CampaignFailed as exc:
-            say(f'campaign failed: {exc}', sys.stderr)
-            return exc.exit_code
-        except Interrupted as exc:
-            say(f'interrupted: {exc.signal_name}: all nodes stopped; finished batch logs are '
-                f'complete')
-            return exc.exit_code
+        def run():
+            from mlmpc_bringup.campaign import run_ros
+            return run_ros(cfg, out, node_params=node_params, progress=print_progress,
+                           campaign=campaign, resume=plan.resume,
+                           respawn=not args.no_respawn, max_restarts=args.max_restarts,
+                           notify=say, hmi_port=args.hmi_port if args.hmi else None,
+                           deployment=deployment)
+        campaign, code = through_graph('campaign', run)
+        if code is not None:
+            return code
         entries = campaign['batches']
         lat = [e['loop_latency_ms']['p99'] for e in entries if e.get('loop_latency_ms')]
         print(f"graph: {campaign['wall_s']:.1f} s wall, loop latency p99 max "

@@ -9,7 +9,7 @@ import time
 import rclpy  # noqa: E402  (no skip: a suite without ROS must fail, not pass)
 from rclpy.node import Node
 
-from mlmpc_bringup.lifecycle_plan import LifecyclePlan, Stage
+from mlmpc_bringup.lifecycle_plan import LifecyclePlan, Stage, UnitsInTurn
 from mlmpc_core.config import load_config
 from mlmpc_core.summary import load_campaign
 from support.faults import Campaign, Watcher, campaign_id
@@ -59,6 +59,18 @@ def test_plan_activates_nothing_before_every_node_is_configured():
     # the last one configured: the first in the order goes on, the others in turn
     assert plan.transition_answer('unit_02/mpc', 'configure', True, 0.5) == []
     assert _calls(plan.requests(0.6, up.get)) == [('unit_01/plant', 'activate')]
+
+
+def test_a_fleets_units_go_into_operation_one_after_the_other():
+    started, now = set(), [0.0]
+    gate = UnitsInTurn(['unit_01', 'unit_02', 'unit_03'], started.__contains__,
+                       wait_s=10.0, clock=lambda: now[0])
+    assert gate('unit_01/learner') and gate('unit_02/plant')
+    assert not gate('unit_02/learner') and not gate('unit_03/learner')
+    started.add('unit_01')
+    assert gate('unit_02/learner') and not gate('unit_03/learner')
+    now[0] = 10.5  # unit_02 never started a batch: unit_03 goes on after wait_s
+    assert gate('unit_03/learner')
 
 
 def test_plan_reports_a_refused_transition_and_a_node_that_never_comes_up():

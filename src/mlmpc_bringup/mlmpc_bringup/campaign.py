@@ -39,6 +39,7 @@ from .hmi import NAME as HMI, HmiChild
 from .hosts import HostsError
 from .layout import GraphProcess, layout
 from .lifecycle import LifecycleManager, TransitionFailed
+from .lifecycle_plan import UnitsInTurn
 from .nodes import GRAPH, executable
 from .placement import Placement
 from .processes import ChildCrashed, Children  # noqa: F401  (ChildCrashed: for callers)
@@ -199,28 +200,6 @@ class _UnitFollower:
         write_json(self.restarts_file, self.restarts)
 
 
-class UnitsInTurn:
-    """A fleet's units go into operation one after the other: a unit's learner (which
-    starts its campaign on activation) is activated once the unit before it has started
-    a batch, has ended, or START_WAIT_S went by. Otherwise every unit's start-up (model
-    push, the QP tables, the first batch log) lands on the same few hundred ms of CPU,
-    and the units already running miss samples under it."""
-
-    START_WAIT_S = 10.0
-
-    def __init__(self, units: list[GraphUnit], followers: dict):
-        self.before = {names.node_id('learner', b.name): followers[a.name]
-                       for a, b in zip(units, units[1:])}
-        self.since: dict[str, float] = {}
-
-    def __call__(self, node_name: str) -> bool:
-        prev = self.before.get(node_name)
-        if prev is None:
-            return True
-        waited = time.monotonic() - self.since.setdefault(node_name, time.monotonic())
-        return prev.current['batch'] >= 1 or bool(prev.done) or waited > self.START_WAIT_S
-
-
 def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=None,
             timeout_s: float | None = None, campaign: Campaign | None = None,
             resume: bool = False, respawn: bool = True, max_restarts: int = 3,
@@ -311,7 +290,10 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                     write_json(unit.out_dir / 'logs' / 'processes.json', hosted)
             lifecycle = LifecycleManager(node, [i for role in names.ROLES for p in procs
                                                 if p.role == role for i in p.node_ids()],
-                                         notify, gate=UnitsInTurn(units, followers))
+                                         notify, gate=UnitsInTurn(
+                                             [u.name for u in units],
+                                             lambda u: bool(followers[u].current['batch']
+                                                            or followers[u].done)))
             hmi = None if hmi_port is None else HmiChild.launch(  # the operator screen
                 children, units[0].config_file, units[0].out_dir, hmi_port, units[0].campaign,
                 notify, append=resume)

@@ -15,8 +15,11 @@ reports it.
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from enum import Enum
+
+from mlmpc_ros.names import node_id
 
 # Transition the launcher requests from each primary state on the way to active.
 TOWARDS_ACTIVE = {'unconfigured': 'configure', 'inactive': 'activate'}
@@ -155,3 +158,25 @@ class LifecyclePlan:
 
     def stage(self, name: str) -> Stage:
         return self.nodes[name].stage
+
+
+class UnitsInTurn:
+    """A gate (LifecyclePlan's) for a fleet: its units go into operation one after the
+    other. A unit's learner, which starts its campaign on activation, is activated once
+    the unit before it has started a batch or ended (`started(unit)`), or `wait_s` after
+    it was first asked. Otherwise every unit's start-up (model push, the QP tables, the
+    first batch log) lands on the same few hundred ms of CPU, and the units already
+    running miss samples under it."""
+
+    def __init__(self, units, started, *, wait_s: float = 10.0, clock=None):
+        self.started, self.wait_s = started, float(wait_s)
+        self.clock = clock or time.monotonic
+        self.before = {node_id('learner', b): a for a, b in zip(units, list(units)[1:])}
+        self.since: dict[str, float] = {}
+
+    def __call__(self, node_name: str) -> bool:
+        prev = self.before.get(node_name)
+        if prev is None:
+            return True
+        waited = self.clock() - self.since.setdefault(node_name, self.clock())
+        return self.started(prev) or waited > self.wait_s
