@@ -37,35 +37,11 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark_graph import batch_timings  # this folder's scripts (sys.path[0])
 from mlmpc_core.config import load_config, n_samples
-from mlmpc_learner.bag import read_batch_log
-from mlmpc_ros import names
+from profile_graph import cpu_seconds
 
 REPO = Path(__file__).resolve().parents[1]
-TICK = os.sysconf('SC_CLK_TCK')
-
-
-def cpu_s(pid: int) -> float | None:
-    try:
-        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return (int(fields[11]) + int(fields[12])) / TICK  # utime + stime
-
-
-def unit_batches(unit_dir: Path):
-    """(wall s, sim s, latencies ms, missed samples, wall START, wall END) of each batch
-    log of a unit (wall times in s since the epoch: the logs' receive times)."""
-    for path in sorted(unit_dir.glob('batch_[0-9][0-9][0-9].mcap')):
-        events = read_batch_log(path)['topics'][names.BATCH_EVENT]['messages']
-        start = next((t, sim) for t, sim, ev in events if ev.event == 0)
-        end = next((t, sim, ev) for t, sim, ev in events if ev.event == 1)
-        detail = json.loads(end[2].detail_json)
-        yield ((end[0] - start[0]) / 1e9, (end[1] - start[1]) / 1e9,
-               detail['loop_latency_samples_ms'], int(detail['missed_samples']),
-               start[0] / 1e9, end[0] / 1e9)
-
-
 def run_fleet(n: int, args, timing: str, options=()) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'fleet'
@@ -91,7 +67,7 @@ def run_fleet(n: int, args, timing: str, options=()) -> dict:
             except (OSError, ValueError):
                 pass
             for name, pid in {**pids, 'launcher': proc.pid}.items():
-                value = cpu_s(pid)
+                value = cpu_seconds(pid)
                 if value is not None:
                     series.setdefault(name, []).append((time.time(), value))
             time.sleep(args.poll_s)
@@ -106,7 +82,7 @@ def run_fleet(n: int, args, timing: str, options=()) -> dict:
                                - before.ru_utime - before.ru_stime)}
         if timing == 'offline':
             return res
-        batches = [b for u in units for b in unit_batches(u)]
+        batches = [b for u in units for b in batch_timings(u)]
         # CPU while batches ran (first START to last END), without start-up and shut-down
         t0, t1 = min(b[4] for b in batches), max(b[5] for b in batches)
         res['phase_s'] = t1 - t0

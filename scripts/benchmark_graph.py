@@ -27,19 +27,29 @@ from mlmpc_bringup.deployment import load as load_deployment
 from mlmpc_bringup.nodes import GRAPH
 from mlmpc_core.config import load_config
 from mlmpc_core.summary import load_campaign
+from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_ros import names
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+def batch_timings(out: Path):
+    """Each finished batch log of a campaign folder: (wall s, sim s, loop latencies ms,
+    missed samples, wall START, wall END), the wall times being the log's receive times
+    (s since the epoch), from the plant's START and END events."""
+    for path in sorted(out.glob('batch_[0-9][0-9][0-9].mcap')):
+        events = read_batch_log(path)['topics'][names.BATCH_EVENT]['messages']
+        start = next((t, sim) for t, sim, ev in events if ev.event == BatchEvent.START)
+        end = next((t, sim, ev) for t, sim, ev in events if ev.event == BatchEvent.END)
+        detail = json.loads(end[2].detail_json)
+        yield ((end[0] - start[0]) / 1e9, (end[1] - start[1]) / 1e9,
+               detail['loop_latency_samples_ms'], int(detail['missed_samples']),
+               start[0] / 1e9, end[0] / 1e9)
+
+
 def latencies_from_logs(out: Path) -> np.ndarray:
-    samples = []
-    for path in sorted(out.glob('batch_*.mcap')):
-        for _, _, ev in read_batch_log(path)['topics'][names.BATCH_EVENT]['messages']:
-            if ev.event == 1:  # END
-                samples += json.loads(ev.detail_json)['loop_latency_samples_ms']
-    return np.asarray(samples)
+    return np.concatenate([np.asarray(b[2]) for b in batch_timings(out)])
 
 
 def run_campaign(out: Path, sets, options) -> float:

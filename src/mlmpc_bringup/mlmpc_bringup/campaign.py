@@ -133,10 +133,6 @@ class GraphUnit:
     def config_file(self) -> Path:
         return self.out_dir / 'config.yaml'
 
-    @property
-    def label(self) -> str:
-        return self.name or 'campaign'
-
 
 class _UnitFollower:
     """What the launcher hears from one unit: its learner's progress and end, the
@@ -227,8 +223,6 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
                              "on this host's loopback, the graph runs on other hosts",
                              exit_code=2)
     unit = GraphUnit('', cfg, out_dir, campaign, resume, progress)
-    if timeout_s is None:
-        timeout_s = 120.0 + 60.0 * int(cfg['batches'])
     result = run_graph([unit], out_dir / 'logs', node_params=node_params, timeout_s=timeout_s,
                        respawn=respawn, max_restarts=max_restarts, backoff_s=backoff_s,
                        notify=notify, hmi_port=hmi_port, deployment=deployment)
@@ -242,17 +236,23 @@ def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=Non
 
 
 def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
-              node_params: dict | None = None, timeout_s: float, respawn: bool = True,
+              node_params: dict | None = None, timeout_s: float | None = None,
+              respawn: bool = True,
               max_restarts: int = 3, backoff_s=BACKOFF_S, notify=None,
               hmi_port: int | None = None, deployment=None) -> dict:
     """Run the units' campaigns through one graph (layout.layout: the processes, and the
     nodes each hosts); returns {'units': {unit name: its learner's CAMPAIGN_DONE detail
     plus 'restarts'}, 'wall_s', 'exit_codes'} once every unit is done. A unit whose
-    learner gave up has 'error' in its detail; the other units go on."""
+    learner gave up has 'error' in its detail; the other units go on. timeout_s: None,
+    2 min plus 1 min per batch, times half the units (lockstep units share the cores)."""
     notify = notify or (lambda line: print(line, flush=True))
+    if timeout_s is None:
+        timeout_s = 120.0 + 60.0 * max(int(u.cfg['batches']) for u in units) \
+            * max(1.0, len(units) / 2)
     logs = Path(logs)
     by_name = {u.name: u for u in units}
     procs = layout([u.name for u in units], nodes_per_process)
+    proc_named = {p.name: p for p in procs}
     # The launcher's own signal handling: rclpy's would turn SIGTERM into an
     # ExternalShutdownException out of spin. A signal only sets a flag; the loop acts on
     # it, so a stop in progress is never cut short by a second signal.
@@ -324,14 +324,14 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                     notify(f'{what} (pid {pid}) exited with code {code}: restarting '
                            f'in {decision.delay_s:g} s (restart {decision.restart} of '
                            f'{decision.limit})')
-                    proc = next(p for p in procs if p.name == name)
+                    proc = proc_named[name]
                     pending[name] = {'exit_code': code, 'pid_old': pid,
                                      'restart': decision.restart, 'died_at_wall': time.time(),
                                      'in_progress': {u: followers[u].batch_in_progress()
                                                      for u in proc.units}}
                 for name in [n for n in pending if policies[n].due(now)]:
                     record = pending.pop(name)
-                    proc = next(p for p in procs if p.name == name)
+                    proc = proc_named[name]
                     child = children.restart(name, banner=f'restart {record["restart"]} at '
                                                           f'{_wall_iso(time.time())}')
                     policies[name].restarted(now)

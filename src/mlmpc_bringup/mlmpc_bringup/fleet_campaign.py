@@ -34,6 +34,7 @@ class FleetSpec:
 
 
 FLEET_KEYS = ('units', 'seed', 'draw', 'nodes_per_process', 'unit_config', 'warm_start')
+LEAST = {'units': 1, 'seed': 0, 'nodes_per_process': 1}  # the integer keys' least values
 
 
 def parse_fleet(doc) -> FleetSpec:
@@ -55,8 +56,10 @@ def parse_fleet(doc) -> FleetSpec:
     if unknown:
         raise ValueError(f"fleet: unknown key(s) {', '.join(unknown)}; known: "
                          f"{', '.join(FLEET_KEYS)}")
-    for key, low in (('units', 1), ('seed', 0), ('nodes_per_process', 1)):
-        value = doc.get(key, 0 if key == 'seed' else (None if key == 'units' else 8))
+    for key, low in LEAST.items():
+        if key not in doc and key != 'units':  # units has no default
+            continue
+        value = doc.get(key)
         if isinstance(value, bool) or not isinstance(value, int) or value < low:
             raise ValueError(f'fleet.{key} must be an integer >= {low}, got {value!r}')
     if not isinstance(doc.get('draw', True), bool):
@@ -68,8 +71,8 @@ def parse_fleet(doc) -> FleetSpec:
     if warm is not None and (not isinstance(warm, str) or not warm):
         raise ValueError('fleet.warm_start is a folder: a unit of an earlier fleet, or the '
                          'fleet (then each unit starts from the closest of its units)')
-    return FleetSpec(doc['units'], doc.get('seed', 0), doc.get('draw', True),
-                     doc.get('nodes_per_process', 8), per_unit, warm)
+    given = {k: doc[k] for k in ('seed', 'draw', 'nodes_per_process', 'warm_start') if k in doc}
+    return FleetSpec(units=doc['units'], per_unit=per_unit, **given)
 
 
 def plan_folders(plans, out: Path, *, resume: bool, force: bool) -> dict:
@@ -121,11 +124,7 @@ def run_fleet_ros(plans, folders: dict, out: Path, spec: FleetSpec, progress, **
                                lambda b, n, e, name=p.name: progress(name, b, n, e), own))
     if not units:
         return {'units': {}, 'wall_s': 0.0, 'exit_codes': {}}
-    n_batches = max(int(u.cfg['batches']) for u in units)
-    # lockstep units share the cores: the time a campaign may take grows with them
-    timeout_s = 120.0 + 60.0 * n_batches * max(1.0, len(units) / 2)
-    return run_graph(units, out / 'logs', nodes_per_process=spec.nodes_per_process,
-                     timeout_s=timeout_s, **graph)
+    return run_graph(units, out / 'logs', nodes_per_process=spec.nodes_per_process, **graph)
 
 
 def summarise(out: Path, plans, extra: dict) -> dict:
