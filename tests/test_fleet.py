@@ -19,17 +19,18 @@ from mlmpc_ros import names
 from support.faults import SHORT, Campaign, pid_alive, summary_entries
 
 BATCHES = 3
-UNITS = ['unit_01', 'unit_02', 'unit_03']
+UNITS = ['unit_01', 'unit_02', 'unit_03', 'unit_04']
 
 
 def _fleet(out: Path, *options: str) -> Campaign:
-    return Campaign(out, '--fleet', '3', '--nodes-per-process', '2', '--fleet-seed', '7',
+    return Campaign(out, '--fleet', str(len(UNITS)), '--nodes-per-process', '2',
+                    '--fleet-seed', '7',
                     *options, batches=BATCHES, params={'plant': {'input_timeout_s': 1.0}})
 
 
 def _offline(tmp: Path) -> dict:
     """Each unit's campaign alone, in one process, no ROS (the same plan)."""
-    plans = plan_fleet(None, [f'batches={BATCHES}', *SHORT], 3, seed=7)
+    plans = plan_fleet(None, [f'batches={BATCHES}', *SHORT], len(UNITS), seed=7)
     return {p.name: run_offline(p.cfg, tmp / 'offline' / p.name) for p in plans}
 
 
@@ -57,7 +58,7 @@ def test_a_fleet_gives_each_units_own_numbers(tmp_path):
     try:
         pids = _wait_pids(run, {'plant_1', 'plant_2', 'mpc_1', 'mpc_2', 'learner_1',
                                 'learner_2'})
-        assert len(pids) == 6  # 9 nodes, 2 to a process
+        assert len(pids) == 6  # 12 nodes, 2 to a process
         assert run.wait(180) == 0, run.output
     finally:
         run.end()
@@ -75,7 +76,7 @@ def test_a_fleet_gives_each_units_own_numbers(tmp_path):
         assert len(meas) == 41 and {m.campaign for _, _, m in meas} == {campaign_id}
         hosted = json.loads((out / unit / 'logs' / 'processes.json').read_text())
         assert set(hosted) == {'plant', 'mpc', 'learner'}
-    assert len({summary_entries(out / u)[0]['error_norm'] for u in UNITS}) == 3
+    assert len({summary_entries(out / u)[0]['error_norm'] for u in UNITS}) == len(UNITS)
     summary = json.loads((out / 'fleet_summary.json').read_text())
     assert sorted(summary['units']) == UNITS and summary['failed_units'] == {}
     for row in summary['across_units']:
@@ -87,8 +88,8 @@ def test_a_fleet_gives_each_units_own_numbers(tmp_path):
 
 def test_a_killed_container_takes_only_its_units_nodes(tmp_path):
     """The process hosting the MPCs of units 1 and 2 is killed in batch 2: it is started
-    again, both its units record the restart and finish; unit 3, whose MPC runs in
-    another process, never notices and gives its offline numbers to 1e-9."""
+    again, both its units record the restart and finish; units 3 and 4, whose MPCs run
+    in another process, never notice and give their offline numbers to 1e-9."""
     out = tmp_path / 'fleet'
     run = _fleet(out)
     try:
@@ -109,7 +110,9 @@ def test_a_killed_container_takes_only_its_units_nodes(tmp_path):
         assert [(r['node'], r['process'], r['pid_old']) for r in restarts] == [
             ('mpc', 'mpc_1', pids['mpc_1'])]
         assert len(summary_entries(out / unit)) == BATCHES
-    assert not (out / 'unit_03' / 'logs' / 'restarts.json').exists()
-    _same(summary_entries(out / 'unit_03'), offline['unit_03'])
+    for unit in ('unit_03', 'unit_04'):
+        assert not (out / unit / 'logs' / 'restarts.json').exists()
+        _same(summary_entries(out / unit), offline[unit])
     summary = json.loads((out / 'fleet_summary.json').read_text())
     assert sorted(summary['restarts']) == UNITS and summary['restarts']['unit_03'] == []
+    assert summary['restarts']['unit_04'] == []

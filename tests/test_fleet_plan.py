@@ -12,7 +12,7 @@ import yaml
 
 from mlmpc_bringup.deployment import DeploymentError, parse
 from mlmpc_bringup.fleet_campaign import parse_fleet
-from mlmpc_bringup.layout import layout
+from mlmpc_bringup.layout import layout, sample_phases
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError
 from mlmpc_core.fleet import (fleet_summary, plan_fleet, plot_fleet, scenario_distance,
@@ -71,6 +71,23 @@ def test_the_layout_puts_k_nodes_of_a_role_in_one_process():
     hosted = sorted(i for p in procs for i in p.node_ids())
     assert len(hosted) == 15 == len(set(hosted))
     assert [len(p.units) for p in layout(units, 16)] == [5, 5, 5]
+
+
+def test_units_sample_evenly_spread_and_in_turn_over_the_containers():
+    units = [unit_name(i) for i in range(1, 7)]
+    assert sample_phases(units, 1) == {u: i / 6 for i, u in enumerate(units)}
+    phases = sample_phases(units, 2)  # containers (1, 2), (3, 4), (5, 6)
+    order = sorted(units, key=phases.get)
+    assert order == ['unit_01', 'unit_03', 'unit_05', 'unit_02', 'unit_04', 'unit_06']
+    assert sorted(phases.values()) == [i / 6 for i in range(6)]
+    units = [unit_name(i) for i in range(1, 65)]
+    phases = sample_phases(units, 16)
+    order = sorted(units, key=phases.get)
+    container = {u: i // 16 for i, u in enumerate(units)}
+    assert all(container[a] != container[b] for a, b in zip(order, order[1:]))
+    assert sorted(phases.values()) == [i / 64 for i in range(64)]
+    # a last container with fewer units: still every phase once
+    assert sorted(sample_phases(units[:5], 4).values()) == [i / 5 for i in range(5)]
 
 
 @pytest.mark.parametrize('doc, message', [

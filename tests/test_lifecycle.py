@@ -215,6 +215,67 @@ def test_each_node_walks_its_lifecycle_and_a_bad_config_fails_configure(tmp_path
         rclpy.shutdown()
 
 
+def test_a_unit_container_serves_its_nodes_lifecycle_through_one_service(tmp_path):
+    """The MPCs of two units in one container: no lifecycle or parameter services of
+    their own, the container's change_node_state walks each on its own; an unknown node
+    and a transition its state lacks are refused with the reason; once both are
+    finalized the container exits 0."""
+    from lifecycle_msgs.msg import Transition
+    from mlmpc_bringup.campaign import node_ros_args, write_config
+    from mlmpc_bringup.nodes import executable
+    from mlmpc_bringup.processes import Children
+    from mlmpc_interfaces.srv import ChangeNodeState
+    config_file = write_config(load_config(None, ['batches=2', 'plant.batch_minutes=8.0']),
+                               tmp_path)
+    spec = tmp_path / 'mpc_1.spec.json'
+    spec.write_text(json.dumps({'process': 'mpc_1', 'nodes': [
+        {'role': 'mpc', 'unit': u, 'ros_args': node_ros_args(
+            'mpc', config_file, tmp_path / 'out', {}, managed=True)}
+        for u in ('unit_01', 'unit_02')]}))
+    rclpy.init()
+    node = Node('container_test')
+    client = node.create_client(ChangeNodeState, '/mpc_1/change_node_state')
+
+    def call(name, transition=ChangeNodeState.Request.GET_STATE):
+        assert client.wait_for_service(timeout_sec=30.0), 'no container service'
+        future = client.call_async(ChangeNodeState.Request(node=name, transition=transition))
+        deadline = time.monotonic() + 30.0
+        while not future.done() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        res = future.result()
+        return res.success, res.state, res.reason
+
+    try:
+        with Children(tmp_path / 'logs') as children:
+            proc = children.start('mpc_1', [executable('mlmpc_bringup', 'unit_container'),
+                                            '--spec', str(spec)])
+            assert call('unit_01/mpc') == (True, 'unconfigured', '')
+            assert call('unit_01/mpc', Transition.TRANSITION_CONFIGURE) == (True, 'inactive', '')
+            assert call('unit_02/mpc') == (True, 'unconfigured', '')
+            ok, state, reason = call('unit_02/mpc', Transition.TRANSITION_ACTIVATE)
+            assert (ok, state) == (False, 'unconfigured') and reason, reason
+            ok, state, reason = call('unit_03/mpc', Transition.TRANSITION_CONFIGURE)
+            assert (ok, state) == (False, '') and 'unit_03/mpc' in reason \
+                and 'unit_01/mpc, unit_02/mpc' in reason, reason
+            services = dict(node.get_service_names_and_types())
+            hosted = [s for s in services if s.startswith('/unit_0')]
+            assert '/unit_01/mpc/update_model' in hosted, services  # its own, configured
+            assert not [s for s in hosted if s.rsplit('/', 1)[1] in (
+                'change_state', 'get_state', 'get_parameters', 'set_parameters',
+                'get_type_description')], hosted
+            assert call('unit_01/mpc', Transition.TRANSITION_ACTIVATE) == (True, 'active', '')
+            assert call('unit_01/mpc', Transition.TRANSITION_ACTIVE_SHUTDOWN)[:2] == (
+                True, 'finalized')
+            assert proc.poll() is None  # unit_02's MPC is still hosted
+            assert call('unit_02/mpc', Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)[:2] == (
+                True, 'finalized')
+            assert proc.wait(15) == 0, children.log('mpc_1')
+            assert 'Traceback' not in children.log('mpc_1'), children.log('mpc_1')
+    finally:
+        node.destroy_node()
+        rclpy.shutdown()
+
+
 def test_launcher_reports_a_node_that_refuses_to_configure(tmp_path):
     """A plant parameter that fails its check: the plant's configure fails, the launcher
     names the node and the reason, stops every node and exits 2."""

@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/StartBatch.srv"
   "srv/GetStatus.srv"
   "srv/GetModel.srv"
+  "srv/ChangeNodeState.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -32,7 +32,7 @@ from rclpy.signals import SignalHandlerOptions
 from mlmpc_core.summary import load_campaign
 from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_ros import names, qos
-from mlmpc_ros.executors import make_executor
+from mlmpc_ros.executors import make_executor, spin_for
 from mlmpc_ros.auth import CampaignAuth
 
 from .hmi import NAME as HMI, HmiChild
@@ -288,19 +288,21 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                 if hosted:
                     (unit.out_dir / 'logs').mkdir(exist_ok=True)
                     write_json(unit.out_dir / 'logs' / 'processes.json', hosted)
-            lifecycle = LifecycleManager(node, [i for role in names.ROLES for p in procs
-                                                if p.role == role for i in p.node_ids()],
-                                         notify, gate=UnitsInTurn(
-                                             [u.name for u in units],
-                                             lambda u: bool(followers[u].current['batch']
-                                                            or followers[u].done)))
+            order = [i for role in names.ROLES for p in procs if p.role == role
+                     for i in p.node_ids()]
+            in_turn = UnitsInTurn([u.name for u in units],
+                                  lambda u: bool(followers[u].current['batch']
+                                                 or followers[u].done))
+            lifecycle = LifecycleManager(
+                node, order, notify, gate=in_turn,
+                hosted_by={i: p.name for p in procs if p.container for i in p.node_ids()})
             hmi = None if hmi_port is None else HmiChild.launch(  # the operator screen
                 children, units[0].config_file, units[0].out_dir, hmi_port, units[0].campaign,
                 notify, append=resume)
             while not all(f.done for f in followers.values()):
                 if stop:
                     raise Interrupted(stop[0])
-                executor.spin_once(timeout_sec=LOOP_S)
+                spin_for(executor, LOOP_S)
                 try:
                     lifecycle.poll()
                 except TransitionFailed as exc:
@@ -340,8 +342,8 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                                   restarted_at_wall=time.time())
                     if proc.container:
                         record['process'] = proc.name
-                    for unit, node_name in zip(proc.units, proc.node_ids()):
-                        lifecycle.restarted(node_name)
+                    lifecycle.restarted(proc.node_ids())
+                    for unit in proc.units:
                         followers[unit].report_restart(node, {**record, **in_progress[unit]})
                 if hmi is not None:
                     hmi.poll(now)
@@ -374,7 +376,8 @@ def _process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> 
         (unit_name,) = proc.units
         return [executable(*GRAPH[proc.role]), '--ros-args', *ros_args(units[unit_name])]
     spec = logs / f'{proc.name}.spec.json'
-    write_json(spec, {'nodes': [{'role': proc.role, 'unit': u, 'ros_args': ros_args(units[u])}
+    write_json(spec, {'process': proc.name,
+                      'nodes': [{'role': proc.role, 'unit': u, 'ros_args': ros_args(units[u])}
                                 for u in proc.units]})
     return [executable('mlmpc_bringup', 'unit_container'), '--spec', str(spec)]
 

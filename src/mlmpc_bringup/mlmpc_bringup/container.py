@@ -3,11 +3,19 @@ container does: the MPCs of many batch units on one control host, say.
 
     unit_container --spec SPEC.json
 
-SPEC: {"nodes": [{"role": "mpc", "unit": "unit_01", "ros_args": [...]}, ...]}: each node
-is built in its unit's namespace with its own arguments (those a node process of its own
-would get after --ros-args) and no global ones, so the units share nothing but the
-process. The exit codes and signals are those of a node process (mlmpc_ros.spin); the
-process ends when every node it hosts is finalized.
+SPEC: {"process": "mpc_1", "nodes": [{"role": "mpc", "unit": "unit_01", "ros_args": [...]},
+...]}: each node is built in its unit's namespace with its own arguments (those a node
+process of its own would get after --ros-args) and no global ones, so the units share
+nothing but the process. The exit codes and signals are those of a node process
+(mlmpc_ros.spin); the process ends when every node it hosts is finalized.
+
+The hosted nodes have no lifecycle, parameter or type-description services of their own:
+the container serves their lifecycle calls through one service,
+/PROCESS/change_node_state (mlmpc_interfaces/srv/ChangeNodeState). Each service is a
+request reader and a reply writer that every process of the graph must discover; 13 per
+node made a 64-unit fleet some 5,000 endpoints, and the lifecycle calls made while so
+many appeared went unanswered. Parameters are still declared, typed and checked; they are
+set at start-up (the spec's ros_args), not while running.
 """
 from __future__ import annotations
 
@@ -16,7 +24,7 @@ import json
 import sys
 from importlib import import_module
 
-from mlmpc_ros import names
+from mlmpc_ros import names, qos
 from mlmpc_ros.spin import run_nodes
 
 # role -> (module, class) of the node
@@ -25,24 +33,64 @@ NODE_CLASSES = {
     'mpc': ('mlmpc_controller.mpc_node', 'MpcNode'),
     'learner': ('mlmpc_learner.learner_node', 'LearnerNode'),
 }
+# what a hosted node leaves to its container
+HOSTED_OPTIONS = {'enable_communication_interface': False, 'start_parameter_services': False,
+                  'use_global_arguments': False}
+HOSTED_ROS_ARGS = ['-p', 'start_type_description_service:=false']
 
 
-def read_spec(path: str) -> list[dict]:
+def read_spec(path: str) -> tuple[str, list[dict]]:
+    """(the process name, its nodes)."""
     with open(path) as fh:
-        nodes = json.load(fh)['nodes']
+        spec = json.load(fh)
+    nodes, process = spec['nodes'], spec.get('process')
+    if not isinstance(process, str) or not process:
+        raise ValueError(f'{path}: the spec needs a "process" name, got {process!r}')
     for n in nodes:
         if n.get('role') not in NODE_CLASSES or not isinstance(n.get('ros_args'), list):
             raise ValueError(f'{path}: each node needs a role ({", ".join(NODE_CLASSES)}) '
                              f'and ros_args, got {n!r}')
-    return nodes
+    return process, nodes
 
 
 def factory(node: dict):
     module, cls = NODE_CLASSES[node['role']]
     node_class = getattr(import_module(module), cls)
     namespace = names.unit_namespace(node.get('unit', '')) or '/'
-    return lambda: node_class(namespace=namespace, cli_args=['--ros-args', *node['ros_args']],
-                              use_global_arguments=False)
+    return lambda: node_class(namespace=namespace,
+                              cli_args=['--ros-args', *node['ros_args'], *HOSTED_ROS_ARGS],
+                              **HOSTED_OPTIONS)
+
+
+def lifecycle_server(process: str):
+    """serve(nodes) for run_nodes: a node of the container's own that answers the hosted
+    nodes' lifecycle calls, as their own change_state / get_state services would."""
+    def serve(nodes):
+        from rclpy.node import Node
+        from mlmpc_interfaces.srv import ChangeNodeState
+        hosted = {names.node_id(n.role, n.unit): n for n in nodes}
+        server = Node(process, start_parameter_services=False, use_global_arguments=False,
+                      cli_args=['--ros-args', *HOSTED_ROS_ARGS])
+
+        def on_call(request, response):
+            node = hosted.get(request.node)
+            if node is None:
+                response.success = False
+                response.reason = (f'{request.node!r} is not hosted by {process} '
+                                   f'(it hosts {", ".join(hosted)})')
+                return response
+            if request.transition == ChangeNodeState.Request.GET_STATE:
+                response.success = True
+            else:
+                response.success = node.change_state(request.transition)
+                if not response.success:
+                    response.reason = node.failure or 'not a transition of its state'
+            response.state = node.lifecycle_state
+            return response
+        server.create_service(ChangeNodeState, names.container_service(process), on_call,
+                              qos_profile=qos.CONTAINER_CALLS)
+        return server
+    return serve
 
 
 def main(argv=None) -> int:
@@ -50,11 +98,12 @@ def main(argv=None) -> int:
     ap.add_argument('--spec', required=True, help='JSON file: the nodes to host')
     args, ros_args = ap.parse_known_args(argv)
     try:
-        nodes = read_spec(args.spec)
+        process, nodes = read_spec(args.spec)
     except (OSError, ValueError, KeyError) as exc:
         print(f'unit_container: {exc}', file=sys.stderr)
         return 2
-    return run_nodes([factory(n) for n in nodes], ros_args or None)
+    return run_nodes([factory(n) for n in nodes], ros_args or None,
+                     serve=lifecycle_server(process))
 
 
 if __name__ == '__main__':

@@ -19,6 +19,7 @@ from pathlib import Path
 from mlmpc_core.fleet import FLEET_FIGURE, FLEET_FILE, FLEET_SUMMARY, fleet_summary, plot_fleet
 from mlmpc_core.summary import load_campaign
 
+from .layout import sample_phases
 from .run_folder import RunFolderError, plan_run, prepare, remove_campaign, write_json
 
 
@@ -111,15 +112,15 @@ def run_fleet_ros(plans, folders: dict, out: Path, spec: FleetSpec, progress, **
     result. graph: run_graph's options (node_params, respawn, deployment, ...)."""
     from .campaign import GraphUnit, run_graph
     plant = (graph.get('node_params') or {}).get('plant', {})
-    # on the wall clock, unit i of N samples at phase i/N of the period: a host's work
-    # is spread over the period instead of arriving from every unit at once
+    # on the wall clock the units sample at their own phases of the period: a host's
+    # work is spread over the period instead of arriving from every unit at once
     spread = plant.get('timing_mode') == 'realtime' and 'sample_phase' not in plant
+    to_run = [p for p in plans if folders[p.name].mode != 'complete']
+    phases = sample_phases([p.name for p in to_run], spec.nodes_per_process)
     units = []
-    for i, p in enumerate(plans):
+    for p in to_run:
         plan = folders[p.name]
-        if plan.mode == 'complete':
-            continue
-        own = {'plant': {'sample_phase': i / len(plans)}} if spread else {}
+        own = {'plant': {'sample_phase': phases[p.name]}} if spread else {}
         units.append(GraphUnit(p.name, plan.cfg, plan.out_dir, prepare(plan), plan.resume,
                                lambda b, n, e, name=p.name: progress(name, b, n, e), own))
     if not units:

@@ -33,3 +33,16 @@ def layout(units: list[str], nodes_per_process: int = 1) -> list[GraphProcess]:
               for i in range(0, len(units), nodes_per_process)]
     return [GraphProcess(f'{role}_{j}', role, chunk, container=True)
             for role in ROLES for j, chunk in enumerate(chunks, start=1)]
+
+
+def sample_phases(units: list[str], nodes_per_process: int = 1) -> dict[str, float]:
+    """Where in the sample period each unit samples on the wall clock (the plant's
+    `sample_phase`): evenly spread, and two samples in a row never from units of the same
+    container where the fleet allows it. A container runs its nodes on one thread, so of
+    two samples 1/N of a period apart in one container the second waits for the first,
+    however idle the other cores are."""
+    n_chunks = -(-len(units) // nodes_per_process)
+    # unit j is node j % K of container j // K: slot in turn over the containers
+    slots = sorted(range(len(units)), key=lambda j: (j % nodes_per_process) * n_chunks
+                   + j // nodes_per_process)
+    return {units[j]: rank / len(units) for rank, j in enumerate(slots)}

@@ -1,8 +1,9 @@
-"""The launcher's lifecycle manager: drives the managed nodes' transitions over their
-lifecycle services (/NODE/get_state, /NODE/change_state), as nav2's lifecycle manager
-does. A node is named by its id (names.node_id): 'plant', or 'unit_01/plant' in a
-fleet. Which call comes next is decided by lifecycle_plan.LifecyclePlan; this module
-only sends the calls and feeds the answers back.
+"""The launcher's lifecycle manager: drives the managed nodes' transitions, as nav2's
+lifecycle manager does. A node is named by its id (names.node_id): 'plant', or
+'unit_01/plant' in a fleet. A node in a process of its own is called through its
+lifecycle services (/NODE/get_state, /NODE/change_state); the nodes of a unit container
+through the container's one service (container.py). Which call comes next is decided by
+lifecycle_plan.LifecyclePlan; this module only sends the calls and feeds the answers back.
 
 A refused transition comes back as `success: false` with no reason; the node says why
 on /diagnostics at once (mlmpc_ros.managed), and that message is what gets reported.
@@ -15,7 +16,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
-from mlmpc_ros import diagnostics, names
+from mlmpc_interfaces.srv import ChangeNodeState
+from mlmpc_ros import diagnostics, names, qos
 
 from .lifecycle_plan import SHUTDOWN, LifecyclePlan, Stage
 
@@ -28,6 +30,52 @@ TRANSITION_IDS = {
     'inactive_shutdown': Transition.TRANSITION_INACTIVE_SHUTDOWN,
     'active_shutdown': Transition.TRANSITION_ACTIVE_SHUTDOWN,
 }
+
+
+class NodeServices:
+    """The lifecycle services of a node in a process of its own."""
+
+    def __init__(self, ros, name: str):
+        self.ros = ros
+        self.clients = (ros.create_client(GetState, f'/{name}/get_state'),
+                        ros.create_client(ChangeState, f'/{name}/change_state'))
+
+    def ready(self) -> bool:
+        return all(c.service_is_ready() for c in self.clients)
+
+    def call(self, _name: str, call: str):
+        """(future, answer): answer(result) -> (success, state label; '' : not said)."""
+        get_state, change_state = self.clients
+        if call == 'get_state':
+            return (get_state.call_async(GetState.Request()),
+                    lambda res: (True, res.current_state.label))
+        req = ChangeState.Request()
+        req.transition.id = TRANSITION_IDS[call]
+        return change_state.call_async(req), lambda res: (bool(res.success), '')
+
+    def destroy(self) -> None:
+        for client in self.clients:
+            self.ros.destroy_client(client)
+
+
+class ContainerService:
+    """The one lifecycle service of a unit container, for every node it hosts."""
+
+    def __init__(self, ros, process: str):
+        self.ros = ros
+        self.client = ros.create_client(ChangeNodeState, names.container_service(process),
+                                        qos_profile=qos.CONTAINER_CALLS)
+
+    def ready(self) -> bool:
+        return self.client.service_is_ready()
+
+    def call(self, name: str, call: str):
+        req = ChangeNodeState.Request(node=name, transition=(
+            ChangeNodeState.Request.GET_STATE if call == 'get_state' else TRANSITION_IDS[call]))
+        return self.client.call_async(req), lambda res: (bool(res.success), res.state)
+
+    def destroy(self) -> None:
+        self.ros.destroy_client(self.client)
 
 
 REASON_WAIT_S = 1.0
@@ -43,18 +91,20 @@ class LifecycleManager:
     """While every node is active, nothing of it is left in the launcher's wait set: its
     lifecycle clients and /diagnostics subscriptions are made when a node needs bringing
     up (at launch, after a restart, at shutdown) and destroyed once all are active
-    again; in a fleet of 64 units they would be some 400 entities that every wake-up of
-    the launcher's executor walks through."""
+    again."""
 
-    def __init__(self, ros_node, order, notify, *, wait_s: float | None = None,
-                 call_s: float = 2.0, gate=None):
-        """wait_s: how long a node may take to come up; default 60 s, and 1 s per node
-        of a larger graph (a fleet's discovery and configures take longer)."""
+    def __init__(self, ros_node, order, notify, *, hosted_by: dict | None = None,
+                 wait_s: float | None = None, call_s: float = 2.0, gate=None):
+        """hosted_by: {node: the unit container process that hosts it} (a node not in it
+        runs in a process of its own). wait_s: how long a node may take to come up;
+        default 60 s, and 1 s per node of a larger graph (a fleet's discovery and
+        configures take longer)."""
         self.ros, self.notify = ros_node, notify
+        self.hosted_by = dict(hosted_by or {})
         wait_s = max(60.0, 1.0 * len(order)) if wait_s is None else wait_s
         self.plan = LifecyclePlan(order, time.monotonic(), wait_s=wait_s, call_s=call_s,
                                   gate=gate)
-        self.clients: dict = {}  # node -> (get_state, change_state), while needed
+        self.links: dict = {}  # process (or node) -> its lifecycle service(s), while needed
         self.watching: dict = {}  # unit -> its /diagnostics subscription, while needed
         self.in_flight: dict = {}  # node -> the future of its last call
         self.announced = False
@@ -63,12 +113,21 @@ class LifecycleManager:
         self.failed_at: dict[str, float] = {}
         self._watch(order)
 
+    def _key(self, name: str) -> str:
+        return self.hosted_by.get(name, name)
+
+    def _link(self, name: str):
+        key = self._key(name)
+        if key not in self.links:
+            self.links[key] = (ContainerService(self.ros, key) if name in self.hosted_by
+                               else NodeServices(self.ros, name))
+        return self.links[key]
+
     def _watch(self, names_) -> None:
         """Clients for these nodes, and the /diagnostics of their units (a refused
         transition's reason)."""
         for name in names_:
-            if name not in self.clients:
-                self.clients[name] = self._clients(name)
+            self._link(name)
             unit = name.rpartition('/')[0]
             if unit not in self.watching:
                 self.watching[unit] = self.ros.create_subscription(
@@ -78,22 +137,22 @@ class LifecycleManager:
     def _park(self) -> None:
         """Every node active and no call left in flight: drop the clients and the
         subscriptions until a node needs them again."""
-        for pair in self.clients.values():
-            for client in pair:
-                self.ros.destroy_client(client)
+        for link in self.links.values():
+            link.destroy()
         for sub in self.watching.values():
             self.ros.destroy_subscription(sub)
-        self.clients, self.watching, self.in_flight = {}, {}, {}
+        self.links, self.watching, self.in_flight = {}, {}, {}
 
-    def _clients(self, name: str):
-        return (self.ros.create_client(GetState, f'/{name}/get_state'),
-                self.ros.create_client(ChangeState, f'/{name}/change_state'))
-
-    def _renew_clients(self, name: str) -> None:
-        for client in self.clients.pop(name, ()):
-            self.ros.destroy_client(client)
-        self._watch([name])
-        self.in_flight.pop(name, None)
+    def _renew(self, names_) -> None:
+        """New clients for the processes of these nodes (the old ones may hold a dead
+        server)."""
+        for key in {self._key(n) for n in names_}:
+            link = self.links.pop(key, None)
+            if link is not None:
+                link.destroy()
+        self._watch(names_)
+        for name in names_:
+            self.in_flight.pop(name, None)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -102,13 +161,14 @@ class LifecycleManager:
                 self.why[node] = status.message
 
     # --- bring up ------------------------------------------------------------------------
-    def restarted(self, name: str) -> None:
-        """A replacement process of `name`: through the same transitions, at once."""
-        self._renew_clients(name)
-        self.why.pop(name, None)
-        self.failed_at.pop(name, None)
-        self.replaced.add(name)
-        self.plan.add(name, time.monotonic())
+    def restarted(self, names_: list[str]) -> None:
+        """A replacement process of these nodes: through the same transitions, at once."""
+        self._renew(names_)
+        for name in names_:
+            self.why.pop(name, None)
+            self.failed_at.pop(name, None)
+            self.replaced.add(name)
+            self.plan.add(name, time.monotonic())
 
     def poll(self) -> None:
         """Send what the plan asks for now; raise TransitionFailed for a node that failed."""
@@ -125,13 +185,12 @@ class LifecycleManager:
         for name in [n for n in self.replaced if self.plan.stage(n) == Stage.ACTIVE]:
             self.replaced.discard(name)
             self.notify(f'node {name!r} active again')
-        if self.clients and self.plan.all_active() \
+        if self.links and self.plan.all_active() \
                 and all(f.done() for f in self.in_flight.values()):
             self._park()
 
     def _ready(self, name: str) -> bool:
-        get_state, change_state = self.clients[name]
-        return get_state.service_is_ready() and change_state.service_is_ready()
+        return self._link(name).ready()
 
     def _send(self, requests) -> None:
         for r in requests:
@@ -140,33 +199,26 @@ class LifecycleManager:
                 # given up on: a replaced node's old services may have taken it, so
                 # through new clients (at launch there are none, and new clients would
                 # only restart the discovery a large fleet is still busy with)
-                self._renew_clients(r.node)
-            get_state, change_state = self.clients[r.node]
-            if r.call == 'get_state':
-                future = get_state.call_async(GetState.Request())
-                future.add_done_callback(lambda f, name=r.node: self._on_state(name, f))
-            else:
-                req = ChangeState.Request()
-                req.transition.id = TRANSITION_IDS[r.call]
-                future = change_state.call_async(req)
-                future.add_done_callback(
-                    lambda f, name=r.node, call=r.call: self._on_transition(name, call, f))
+                self._renew([r.node])
+            future, answer = self._link(r.node).call(r.node, r.call)
+            future.add_done_callback(
+                lambda f, name=r.node, call=r.call, answer=answer:
+                self._on_answer(name, call, f, answer))
             self.in_flight[r.node] = future
 
-    def _on_state(self, name: str, future) -> None:
-        res = future.result()
-        if res is not None:
-            self._send(self.plan.state_answer(name, res.current_state.label,
-                                              time.monotonic()))
-
-    def _on_transition(self, name: str, call: str, future) -> None:
+    def _on_answer(self, name: str, call: str, future, answer) -> None:
         res = future.result()
         if res is None:
             return
+        success, state = answer(res)
         now = time.monotonic()
-        if not res.success:
+        if call == 'get_state':
+            if success:
+                self._send(self.plan.state_answer(name, state, now))
+            return
+        if not success:
             self.failed_at[name] = now
-        self._send(self.plan.transition_answer(name, call, bool(res.success), now))
+        self._send(self.plan.transition_answer(name, call, success, now))
 
     # --- shut down ------------------------------------------------------------------------
     def shutdown(self, executor, timeout_s: float = 3.0) -> dict[str, bool]:
@@ -179,25 +231,23 @@ class LifecycleManager:
         while not all(self._ready(n) for n in order) and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
         for name in order:
-            get_state, change_state = self.clients[name]
             deadline = time.monotonic() + timeout_s
             if not self._ready(name):
                 done[name] = False
                 continue
-            state = self._call(executor, get_state, GetState.Request(), deadline)
-            transition = SHUTDOWN.get(state.current_state.label) if state else None
+            state = self._call(executor, name, 'get_state', deadline)
+            transition = SHUTDOWN.get(state[1]) if state and state[0] else None
             if transition is None:
-                done[name] = state is not None and state.current_state.label == 'finalized'
+                done[name] = state is not None and state[1] == 'finalized'
                 continue
-            req = ChangeState.Request()
-            req.transition.id = TRANSITION_IDS[transition]
-            res = self._call(executor, change_state, req, deadline)
-            done[name] = bool(res is not None and res.success)
+            res = self._call(executor, name, transition, deadline)
+            done[name] = bool(res is not None and res[0])
         return done
 
-    @staticmethod
-    def _call(executor, client, request, deadline: float):
-        future = client.call_async(request)
+    def _call(self, executor, name: str, call: str, deadline: float):
+        """(success, state) of one call, or None if unanswered by the deadline."""
+        future, answer = self._link(name).call(name, call)
         while not future.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)
-        return future.result() if future.done() else None
+        res = future.result() if future.done() else None
+        return None if res is None else answer(res)

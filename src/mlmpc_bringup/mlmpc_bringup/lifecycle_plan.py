@@ -64,6 +64,7 @@ class LifecyclePlan:
         self.gate = gate
         self.wait_s, self.call_s = float(wait_s), float(call_s)
         self.nodes = {name: NodeBringUp(name, now, ordered=True) for name in self.order}
+        self._index = {name: i for i, name in enumerate(self.order)}
 
     def add(self, name: str, now: float) -> None:
         """A (re)started node: brought up from whatever state it reports, not held back."""
@@ -73,6 +74,7 @@ class LifecyclePlan:
     def requests(self, now: float, services_ready) -> list[Request]:
         """services_ready(name) -> bool. The calls to send now."""
         out = []
+        front = None  # where activation stands, worked out once for all the held nodes
         for n in self.nodes.values():
             if n.stage == Stage.WAITING:
                 if services_ready(n.name):
@@ -85,8 +87,10 @@ class LifecyclePlan:
                                f'{self.wait_s:g} s')
                 else:  # it may have gone through: ask where the node is
                     out.append(self._send(n, 'get_state', Stage.ASKING, now))
-            elif n.stage == Stage.HELD and self._may_activate(n):
-                out.append(self._send(n, 'activate', Stage.CALLING, now))
+            elif n.stage == Stage.HELD:
+                front = front or self._front()
+                if self._may_activate(n, front):
+                    out.append(self._send(n, 'activate', Stage.CALLING, now))
         return out
 
     def _send(self, n: NodeBringUp, call: str, stage: Stage, now: float) -> Request:
@@ -97,18 +101,29 @@ class LifecyclePlan:
         return n.stage in (Stage.HELD, Stage.ACTIVE) or (n.stage == Stage.CALLING
                                                           and n.call == 'activate')
 
-    def _may_activate(self, n: NodeBringUp) -> bool:
+    def _front(self) -> tuple[set, int]:
+        """(the launch nodes not configured yet, the place in the order of the first one
+        not active): O(nodes), so a fleet's launcher works it out once per poll, not once
+        per node (at 192 nodes the per-node way was 37,000 checks a poll, and the
+        launcher fell minutes behind its own calls' answers)."""
+        unconfigured = {name for name in self.order if not self._configured(self.nodes[name])}
+        first = next((i for i, name in enumerate(self.order)
+                      if self.nodes[name].stage != Stage.ACTIVE), len(self.order))
+        return unconfigured, first
+
+    def _may_activate(self, n: NodeBringUp, front: tuple | None = None) -> bool:
+        """front: _front(), as it stood before any activate of this poll was sent (one
+        sent moves nothing after it forward)."""
         if not n.ordered:
             return True
+        unconfigured, first = front or self._front()
         # every node configured first: a configure (reading the config, building the
         # QP) is seconds of CPU in a fleet's containers, and must not overlap the first
         # batches of the units activated before it
-        if not all(name == n.name or self._configured(self.nodes[name])
-                   for name in self.order):
+        if not unconfigured <= {n.name}:
             return False
-        before = self.order[:self.order.index(n.name)]
-        return all(self.nodes[b].stage == Stage.ACTIVE for b in before) \
-            and (self.gate is None or self.gate(n.name))
+        # in order: every node before it active
+        return self._index[n.name] == first and (self.gate is None or self.gate(n.name))
 
     # --- what came back --------------------------------------------------------------
     def state_answer(self, name: str, state: str, now: float) -> list[Request]:

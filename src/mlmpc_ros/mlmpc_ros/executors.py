@@ -12,6 +12,7 @@ the two side by side (scripts/profile_graph.py --env MLMPC_EXECUTOR=single).
 from __future__ import annotations
 
 import os
+import time
 
 from rclpy.executors import Executor, SingleThreadedExecutor
 
@@ -28,3 +29,12 @@ def make_executor(kind: str | None = None) -> Executor:
     if kind == 'single':
         return SingleThreadedExecutor()
     raise ValueError(f'{ENV}={kind!r}: one of {", ".join(KINDS)}')
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    """Every callback that comes due within `seconds`: spin_once runs only one, and a
+    loop that does other work between spin_once calls (the launcher's) would otherwise
+    fall behind a fleet's /diagnostics and answers."""
+    until = time.monotonic() + seconds
+    while (left := until - time.monotonic()) > 0:
+        executor.spin_once(timeout_sec=left)

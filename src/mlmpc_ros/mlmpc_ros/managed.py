@@ -99,6 +99,11 @@ class ManagedNode(LifecycleNode):
                                + ('already there' if done else 'not one of its transitions'))
         return SUCCESS if done else FAILURE
 
+    def change_state(self, transition_id: int) -> bool:
+        """A transition asked by id, run as the node's change_state service runs it (a
+        node hosted in a unit container has no such service: the container calls this)."""
+        return self._LifecycleNodeMixin__change_state(transition_id) == SUCCESS
+
     @property
     def lifecycle_state(self) -> str:
         return self._state_machine.current_state[1]

@@ -29,6 +29,11 @@ def status_service(node_name: str) -> str:
     return f'/{node_name}/get_status'  # mlmpc_interfaces/srv/GetStatus
 
 
+def container_service(process: str) -> str:
+    """The lifecycle service of a unit container process ('mpc_2'), for all its nodes."""
+    return f'/{process}/change_node_state'  # mlmpc_interfaces/srv/ChangeNodeState
+
+
 GRAPH = frozenset([MEASUREMENT, BATCH_EVENT, CONTROL_INPUT, MODEL, LEARNER_EVENT,
                    SUPERVISOR_EVENT, MPC_EVENT, CLOCK, DIAGNOSTICS, START_BATCH,
                    UPDATE_MODEL, GET_MODEL] + [status_service(r) for r in ROLES])

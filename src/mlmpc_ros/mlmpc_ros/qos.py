@@ -9,6 +9,10 @@
 - CLOCK_PUB: /clock. rclpy's TimeSource reads it best effort, depth 1; the plant publishes
   reliable with SAMPLE's depth, which matches both, and the learner records it with the
   same profile so a busy learner loses no tick of the batch either.
+- CONTAINER_CALLS: a unit container's lifecycle service (and its clients). Services
+  default to keep last 10, and one container answers for all its nodes: 16 get_state
+  calls sent at once would lose six requests, or six answers, without a word. Keep last
+  1000 holds every call of the largest container with room to spare.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -19,6 +23,7 @@ EVENT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
                    reliability=ReliabilityPolicy.RELIABLE,
                    durability=DurabilityPolicy.TRANSIENT_LOCAL)
 CLOCK_PUB = SAMPLE
+CONTAINER_CALLS = SAMPLE
 
 
 def describe(profile: QoSProfile) -> dict:

@@ -30,10 +30,11 @@ def run_node(node_class, args=None) -> int:
     return run_nodes([node_class], args)
 
 
-def run_nodes(factories, args=None) -> int:
+def run_nodes(factories, args=None, serve=None) -> int:
     """Several nodes in this process on one executor, as a component container hosts
     them: each factory() builds one. The rules of run_node, for all of them together:
-    the process ends when every node is finalized."""
+    the process ends when every node is finalized. serve(nodes): a node of the process's
+    own that serves the built ones (their lifecycle calls, say), spun with them."""
     # Our handlers, not rclpy's: rclpy's would shut the context down from inside the
     # signal (so close() could not publish) and raise from wherever the loop is.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
@@ -63,8 +64,10 @@ def run_nodes(factories, args=None) -> int:
                 print(f'{node.get_name()}: {node.failure}', file=sys.stderr)
                 _close(nodes)
                 return 2
-        _spin(nodes, lambda: (not stop and os.getppid() == parent
-                              and not all(getattr(n, 'finalized', False) for n in nodes)))
+        servers = [] if serve is None else [serve(nodes)]
+        _spin(nodes + servers, lambda: (not stop and os.getppid() == parent
+                                        and not all(getattr(n, 'finalized', False)
+                                                    for n in nodes)))
         return 0
     except KeyboardInterrupt:  # a stop signal while the nodes were being built
         return 0
