@@ -12,10 +12,11 @@ nothing but the process. The exit codes and signals are those of a node process
 The hosted nodes have no lifecycle, parameter or type-description services of their own:
 the container serves their lifecycle calls through one service,
 /PROCESS/change_node_state (mlmpc_interfaces/srv/ChangeNodeState). Each service is a
-request reader and a reply writer that every process of the graph must discover; 13 per
-node made a 64-unit fleet some 5,000 endpoints, and the lifecycle calls made while so
-many appeared went unanswered. Parameters are still declared, typed and checked; they are
-set at start-up (the spec's ros_args), not while running.
+request reader and a reply writer that every process of the graph must discover: a plant,
+MPC and learner of their own have 121 endpoints, 42 of them services; hosted, 49. A 64-unit
+fleet had some 8,500, and the lifecycle calls made while so many appeared went unanswered.
+Parameters are still declared, typed and checked; they are set at start-up (the spec's
+ros_args), not while running.
 """
 from __future__ import annotations
 
