@@ -116,3 +116,19 @@ def test_a_killed_container_takes_only_its_units_nodes(tmp_path):
     summary = json.loads((out / 'fleet_summary.json').read_text())
     assert sorted(summary['restarts']) == UNITS and summary['restarts']['unit_03'] == []
     assert summary['restarts']['unit_04'] == []
+
+
+def test_a_node_of_a_container_that_refuses_to_configure_is_named_with_its_reason(tmp_path):
+    """A plant parameter that fails its check, in every unit: the launcher names the
+    hosted node and its reason and stops the fleet (exit 2) before any batch."""
+    out = tmp_path / 'fleet'
+    run = Campaign(out, '--fleet', '2', '--nodes-per-process', '2', batches=1,
+                   params={'plant': {'input_timeout_s': -1.0}})
+    try:
+        code = run.wait(120)
+        assert code == 2, run.output
+        assert ("/plant': configure failed: parameter input_timeout_s: must be > 0"
+                in run.output), run.output
+        assert not list(out.glob('unit_*/batch_001.mcap'))
+    finally:
+        run.end()

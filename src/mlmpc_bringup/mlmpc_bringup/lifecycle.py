@@ -5,8 +5,9 @@ lifecycle services (/NODE/get_state, /NODE/change_state); the nodes of a unit co
 through the container's one service (container.py). Which call comes next is decided by
 lifecycle_plan.LifecyclePlan; this module only sends the calls and feeds the answers back.
 
-A refused transition comes back as `success: false` with no reason; the node says why
-on /diagnostics at once (mlmpc_ros.managed), and that message is what gets reported.
+A refused transition comes back from a node's own service as `success: false` with no
+reason; the node says why on /diagnostics at once (mlmpc_ros.managed), and that message
+is what gets reported. A container's answer carries the same message itself.
 """
 from __future__ import annotations
 
@@ -44,14 +45,15 @@ class NodeServices:
         return all(c.service_is_ready() for c in self.clients)
 
     def call(self, _name: str, call: str):
-        """(future, answer): answer(result) -> (success, state label; '' : not said)."""
+        """(future, answer): answer(result) -> (success, state label, why refused); ''
+        where the service does not say."""
         get_state, change_state = self.clients
         if call == 'get_state':
             return (get_state.call_async(GetState.Request()),
-                    lambda res: (True, res.current_state.label))
+                    lambda res: (True, res.current_state.label, ''))
         req = ChangeState.Request()
         req.transition.id = TRANSITION_IDS[call]
-        return change_state.call_async(req), lambda res: (bool(res.success), '')
+        return change_state.call_async(req), lambda res: (bool(res.success), '', '')
 
     def destroy(self) -> None:
         for client in self.clients:
@@ -72,7 +74,8 @@ class ContainerService:
     def call(self, name: str, call: str):
         req = ChangeNodeState.Request(node=name, transition=(
             ChangeNodeState.Request.GET_STATE if call == 'get_state' else TRANSITION_IDS[call]))
-        return self.client.call_async(req), lambda res: (bool(res.success), res.state)
+        return self.client.call_async(req), \
+            lambda res: (bool(res.success), res.state, res.reason)
 
     def destroy(self) -> None:
         self.ros.destroy_client(self.client)
@@ -210,8 +213,10 @@ class LifecycleManager:
         res = future.result()
         if res is None:
             return
-        success, state = answer(res)
+        success, state, why = answer(res)
         now = time.monotonic()
+        if why:
+            self.why[name] = why
         if call == 'get_state':
             if success:
                 self._send(self.plan.state_answer(name, state, now))
