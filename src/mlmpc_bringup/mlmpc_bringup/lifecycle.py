@@ -250,7 +250,8 @@ class LifecycleManager:
         return done
 
     def _call(self, executor, name: str, call: str, deadline: float):
-        """(success, state) of one call, or None if unanswered by the deadline."""
+        """(success, state, why refused) of one call, or None if unanswered by the
+        deadline."""
         future, answer = self._link(name).call(name, call)
         while not future.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)

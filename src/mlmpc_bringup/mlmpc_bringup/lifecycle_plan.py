@@ -103,9 +103,9 @@ class LifecyclePlan:
 
     def _front(self) -> tuple[set, int]:
         """(the launch nodes not configured yet, the place in the order of the first one
-        not active): O(nodes), so a fleet's launcher works it out once per poll, not once
-        per node (at 192 nodes the per-node way was 37,000 checks a poll, and the
-        launcher fell minutes behind its own calls' answers)."""
+        not active). O(nodes), worked out once per poll: once per held node it would be
+        O(nodes^2) a poll, 37,000 checks for a fleet of 192 nodes, which kept the
+        launcher too busy to take its calls' answers."""
         unconfigured = {name for name in self.order if not self._configured(self.nodes[name])}
         first = next((i for i, name in enumerate(self.order)
                       if self.nodes[name].stage != Stage.ACTIVE), len(self.order))
