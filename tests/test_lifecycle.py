@@ -257,9 +257,14 @@ def test_a_unit_container_serves_its_nodes_lifecycle_through_one_service(tmp_pat
             ok, state, reason = call('unit_03/mpc', Transition.TRANSITION_CONFIGURE)
             assert (ok, state) == (False, '') and 'unit_03/mpc' in reason \
                 and 'unit_01/mpc, unit_02/mpc' in reason, reason
-            services = dict(node.get_service_names_and_types())
+            # the MPC's own service, built by configure, is seen: so would be anything
+            # announced before it
+            deadline = time.monotonic() + 15.0
+            while '/unit_01/mpc/update_model' not in (
+                    services := dict(node.get_service_names_and_types())):
+                assert time.monotonic() < deadline, services
+                rclpy.spin_once(node, timeout_sec=0.1)
             hosted = [s for s in services if s.startswith('/unit_0')]
-            assert '/unit_01/mpc/update_model' in hosted, services  # its own, configured
             assert not [s for s in hosted if s.rsplit('/', 1)[1] in (
                 'change_state', 'get_state', 'get_parameters', 'set_parameters',
                 'get_type_description')], hosted
