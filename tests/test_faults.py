@@ -47,7 +47,7 @@ from support.faults import (K, RUN_CAMPAIGN, STRAY_PEER, Campaign, Watcher, camp
                             finished_files, kill_node_at, pid_alive, summary_entries)
 
 B = 3  # batches of the fault runs; the hit batch is 2
-B_STRAYS = 8  # the stray peer strikes around the first batch after it is wired
+B_STRAYS = 5  # the stray peer strikes around the first batch after it is wired
 HIT_BATCH, HIT_SAMPLE = 2, 10  # what this process hears may lag the plant on a busy machine
 PARAMS = {'plant': {'input_timeout_s': 1.0, 'min_measurement_subscribers': 3}}
 
@@ -391,7 +391,13 @@ def test_stray_messages_change_nothing_and_are_all_counted(watcher, baseline, tm
     StartBatch and UpdateModel between two batches and mid-batch. Every error_norm is the
     undisturbed run's to 1e-9, nothing is marked degraded, every call is refused with its
     reason, the logs hold only the campaign's own (signed) samples, and every stray is
-    counted, exactly, by each node that got it."""
+    counted, exactly, by each node that got it.
+
+    The plant runs on the wall clock, 80 ms a sample (rate factor 150), so the peer's
+    mid-batch strike lands inside the batch however busy the machine is: in lockstep a
+    40-sample batch lasts about 0.1 s, less than a loaded machine may take to deliver
+    sample 5 to the peer. With every input in time the plant applies what it applies in
+    lockstep, so the numbers must be the lockstep baseline's."""
     out = tmp_path / 'run'
     report = tmp_path / 'strays.json'
     # 4 readers on the measurement topic: MPC, learner, the watcher and the peer
@@ -402,7 +408,8 @@ def test_stray_messages_change_nothing_and_are_all_counted(watcher, baseline, tm
                             stdout=peer_log, stderr=subprocess.STDOUT)
     run = None
     try:
-        run = Campaign(out, batches=B_STRAYS, params=params)
+        run = Campaign(out, '--timing', 'realtime', '--rate-factor', '150',
+                       batches=B_STRAYS, params=params)
         code = run.wait(150)
         peer.send_signal(signal.SIGTERM)
         peer_code = peer.wait(20)
