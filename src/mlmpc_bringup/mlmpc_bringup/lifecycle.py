@@ -12,6 +12,7 @@ is what gets reported. A container's answer carries the same message itself.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
@@ -33,6 +34,12 @@ TRANSITION_IDS = {
 }
 
 
+class Answer(NamedTuple):
+    success: bool
+    state: str  # the state label after the call ('' : the service does not say)
+    why: str  # why refused ('' : not said)
+
+
 class NodeServices:
     """The lifecycle services of a node in a process of its own."""
 
@@ -45,15 +52,14 @@ class NodeServices:
         return all(c.service_is_ready() for c in self.clients)
 
     def call(self, _name: str, call: str):
-        """(future, answer): answer(result) -> (success, state label, why refused); ''
-        where the service does not say."""
+        """(future, answer): answer(result) -> Answer."""
         get_state, change_state = self.clients
         if call == 'get_state':
             return (get_state.call_async(GetState.Request()),
-                    lambda res: (True, res.current_state.label, ''))
+                    lambda res: Answer(True, res.current_state.label, ''))
         req = ChangeState.Request()
         req.transition.id = TRANSITION_IDS[call]
-        return change_state.call_async(req), lambda res: (bool(res.success), '', '')
+        return change_state.call_async(req), lambda res: Answer(bool(res.success), '', '')
 
     def destroy(self) -> None:
         for client in self.clients:
@@ -75,7 +81,7 @@ class ContainerService:
         req = ChangeNodeState.Request(node=name, transition=(
             ChangeNodeState.Request.GET_STATE if call == 'get_state' else TRANSITION_IDS[call]))
         return self.client.call_async(req), \
-            lambda res: (bool(res.success), res.state, res.reason)
+            lambda res: Answer(bool(res.success), res.state, res.reason)
 
     def destroy(self) -> None:
         self.ros.destroy_client(self.client)
@@ -241,17 +247,16 @@ class LifecycleManager:
                 done[name] = False
                 continue
             state = self._call(executor, name, 'get_state', deadline)
-            transition = SHUTDOWN.get(state[1]) if state and state[0] else None
+            transition = SHUTDOWN.get(state.state) if state and state.success else None
             if transition is None:
-                done[name] = state is not None and state[1] == 'finalized'
+                done[name] = state is not None and state.state == 'finalized'
                 continue
             res = self._call(executor, name, transition, deadline)
-            done[name] = bool(res is not None and res[0])
+            done[name] = res is not None and res.success
         return done
 
     def _call(self, executor, name: str, call: str, deadline: float):
-        """(success, state, why refused) of one call, or None if unanswered by the
-        deadline."""
+        """The Answer to one call, or None if unanswered by the deadline."""
         future, answer = self._link(name).call(name, call)
         while not future.done() and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.05)

@@ -5,7 +5,8 @@ each node's state is asked first (a node may already be further), then `configur
 and `activate` are requested, one call at a time per node. Nodes are configured as soon
 as their services are up; at launch, once every node is configured, they are activated
 in the plan's order (plant, MPC, learner: the learner starts the campaign on activation,
-so the others must be taking part by then). A node added later (a respawned one) is brought up on its own, at once.
+so the others must be taking part by then). A node added later (a respawned one) is
+brought up on its own, at once.
 
 A call unanswered after `call_s` is sent again as get_state (in case a transition went
 through; the launcher sends it through a new client: a replaced node's old services can

@@ -10,9 +10,10 @@
   reliable with SAMPLE's depth, which matches both, and the learner records it with the
   same profile so a busy learner loses no tick of the batch either.
 - CONTAINER_CALLS: a unit container's lifecycle service (and its clients). Services
-  default to keep last 10, and one container answers for all its nodes: 16 get_state
-  calls sent at once would lose six requests, or six answers, without a word. Keep last
-  1000 holds every call of the largest container with room to spare.
+  default to keep last 10, and one container answers for all its nodes: of 16 calls sent
+  at once to a server that takes 50 ms each (a configure), 11 were answered and the rest
+  lost without a word (measured). Keep last 1000 holds every call of the largest
+  container with room to spare.
 """
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
