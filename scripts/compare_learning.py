@@ -14,7 +14,8 @@ warm     unit A (seed s, default plant, 6 batches) is the source; unit B (seed s
          default noise for every seed, and noise-free.
 within   default campaign (fouling 0.09 -> 0.05 before batch 7), online adaptation off
          and on, against the exact-model bound (nmpc) of the same seed; m1, m1_ls, m2.
-noise03  reactor.noise_std 0.3, off and on: every batch's ratio on / off.
+noise03  reactor.noise_std 0.3, off and on: every batch's ratio on / off; and off with
+         batch 7's sensor noise redrawn, the spread any other batch 7 gives batches 8-10.
 claims   tests/test_reproduction.py's own assertions on runs with the adaptation on
          (every ML-MPC method; the nmpc bound as it is).
 rbd      warm start on the reactive batch distillation: source 3 batches of
@@ -45,15 +46,40 @@ RBD_B = ('batches=2', 'seed=5', 'rbd.ic_schedule={}', 'rbd.n_acid0=22.0',
 PARTS = ('warm', 'within', 'noise03', 'claims', 'rbd', 'qpcost', 'figure')
 
 
+# an override of this script, not of the config: batch N's sensor noise drawn from
+# another stream (seed + REDRAW_OFFSET), every other batch as the seed gives it
+REDRAW = 'redraw_noise_of_batch='
+REDRAW_OFFSET = 1000
+
+
+class RedrawnPlant:
+    """The reactor plant with one batch's noise drawn from another stream: how far a
+    different batch N alone moves the later batches, with nothing else changed."""
+
+    def __init__(self, plant, batch: int):
+        self._plant, self._batch, self._seed = plant, batch, plant.seed
+
+    def start_batch(self, batch: int, **scenario):
+        self._plant.seed = self._seed + (REDRAW_OFFSET if batch == self._batch else 0)
+        return self._plant.start_batch(batch, **scenario)
+
+    def __getattr__(self, name):
+        return getattr(self._plant, name)
+
+
 def _campaign(task):
     """(name, config file, overrides, keep trajectories) -> error norms, in a worker."""
     name, cfg_file, sets, out = task
     from mlmpc_core.campaign import run_offline
     from mlmpc_core.config import load_config
-    cfg = load_config(cfg_file, ['output.figures=false', *sets])
+    from mlmpc_core.plants import make_plant
+    redraw = [int(x[len(REDRAW):]) for x in sets if x.startswith(REDRAW)]
+    cfg = load_config(cfg_file, ['output.figures=false',
+                                 *(x for x in sets if not x.startswith(REDRAW))])
+    plant = RedrawnPlant(make_plant(cfg), redraw[0]) if redraw else None
     shutil.rmtree(out, ignore_errors=True)
     t0 = time.perf_counter()
-    entries = run_offline(cfg, out)
+    entries = run_offline(cfg, out, plant=plant)
     return name, {'error_norm': [e['error_norm'] for e in entries],
                   'wall_s': time.perf_counter() - t0,
                   'fallbacks': sum(e['fallback_count'] for e in entries),
@@ -144,23 +170,38 @@ def part_within(r: Runner, seeds) -> list[str]:
 
 
 def part_noise03(r: Runner, seeds) -> list[str]:
+    """On / off per batch, and the control: off with only batch 7's sensor noise redrawn,
+    the spread that any other batch 7 gives batches 8-10."""
     specs = {}
     for s in seeds:
         for m in ('m1', 'm1_ls', 'm2'):
-            for tag, on in (('off', ()), ('on', ON)):
-                specs[f'n03_{m}_{tag}_s{s}'] = (None, (f'learner.method={m}', f'seed={s}',
-                                                       'reactor.noise_std=0.3', *on))
+            base = (f'learner.method={m}', f'seed={s}', 'reactor.noise_std=0.3')
+            specs[f'n03_{m}_off_s{s}'] = (None, base)
+            specs[f'n03_{m}_on_s{s}'] = (None, (*base, *ON))
+            specs[f'n03_{m}_redraw_s{s}'] = (None, (*base, f'{REDRAW}7'))
     res = r.run(specs)
-    rows = ['| method | seed | worst on / off over batches (batch) | e7 off -> on | '
-            'fallbacks off / on |', '|---|---|---|---|---|']
+    rows = ['| method | seed | batches 1-6 on / off, worst | corrections b1-6 | '
+            'batches 8-10 on / off | batches 8-10, batch 7 redrawn / off | e7 off -> on | '
+            'fallbacks off / on |', '|---|---|---|---|---|---|---|---|']
+    later = {'on': [], 'redraw': []}
     for m in ('m1', 'm1_ls', 'm2'):
         for s in seeds:
-            off, on = res[f'n03_{m}_off_s{s}'], res[f'n03_{m}_on_s{s}']
-            ratios = [b / a for a, b in zip(off['error_norm'], on['error_norm'])]
-            worst = max(range(len(ratios)), key=ratios.__getitem__)
-            rows.append(f'| {m} | {s} | {ratios[worst]:.4f} ({worst + 1}) | '
-                        f'{off["error_norm"][6]:.2f} -> {on["error_norm"][6]:.2f} | '
-                        f'{off["fallbacks"]} / {on["fallbacks"]} |')
+            off = res[f'n03_{m}_off_s{s}']['error_norm']
+            ratio = {t: [b / a for a, b in zip(off, res[f'n03_{m}_{t}_s{s}']['error_norm'])]
+                     for t in ('on', 'redraw')}
+            for t in later:
+                later[t] += ratio[t][7:10]
+            on, fallbacks = res[f'n03_{m}_on_s{s}'], res[f'n03_{m}_off_s{s}']['fallbacks']
+            rows.append(f'| {m} | {s} | {max(ratio["on"][:6]):.4f} | {sum(on["applied"][:6])} | '
+                        + ' | '.join(', '.join(f'{v:.4f}' for v in ratio[t][7:10])
+                                     for t in ('on', 'redraw'))
+                        + f' | {off[6]:.2f} -> {on["error_norm"][6]:.2f} | '
+                        f'{fallbacks} / {on["fallbacks"]} |')
+    rows.append('')
+    for t, text in (('on', 'adaptation on'), ('redraw', 'off, batch 7 redrawn')):
+        v = sorted(later[t])
+        rows.append(f'batches 8-10, {text} / off: {sum(x > 1 for x in v)} of {len(v)} worse, '
+                    f'range {v[0]:.4f} to {v[-1]:.4f}, median {v[len(v) // 2]:.4f}')
     return rows
 
 
@@ -249,8 +290,8 @@ def part_qpcost() -> list[str]:
     from mlmpc_core.plants import make_plant
     from mlmpc_core.reference import reference_trajectory
     rows = ['| batch 7, m1_ls, seed 0 | samples | P updates | median us / sample | '
-            'median us, samples with a P update | median us, the others | EKF step median us |',
-            '|---|---|---|---|---|---|---|']
+            'median us, samples with a P update | median us, the others | EKF step median us | '
+            'median ADMM iterations |', '|---|---|---|---|---|---|---|---|']
     for tag, sets in (('off', ()), ('on', ON)):
         cfg = load_config(None, ['learner.method=m1_ls', 'batches=7', *sets])
         plant, ctrl, learner = make_plant(cfg), make_controller(cfg), make_learner(cfg)
@@ -259,18 +300,15 @@ def part_qpcost() -> list[str]:
         for b in range(1, 7):
             data, _ = run_batch(plant, ctrl, model, b, ref)
             model = learner.update(data, model)
-        changed, ekf = [], []
-        start_batch = ctrl.start_batch
+        changed, iters, ekf = [], [], []
+        backend_solve = ctrl._backend.solve
 
-        def start_and_watch(model):
-            start_batch(model)  # a fresh OSQP problem each batch: watch its updates
-            prob_update = ctrl._prob.update
-
-            def update(**kw):
-                changed.append('Px' in kw)
-                return prob_update(**kw)
-            ctrl._prob.update = update
-        ctrl.start_batch = start_and_watch
+        def solve(q, lo, hi, Px=None, **kw):  # the backend gets P's values when they change
+            changed.append(Px is not None)
+            out = backend_solve(q, lo, hi, Px=Px, **kw)
+            iters.append(ctrl._backend.iterations)
+            return out
+        ctrl._backend.solve = solve
         if ctrl._adapt is not None:
             ekf_step = ctrl._adapt.step
 
@@ -286,7 +324,7 @@ def part_qpcost() -> list[str]:
         rows.append(f'| adaptation {tag} | {len(us)} | {int(ch.sum())} | {np.median(us):.0f} | '
                     f'{np.median(us[ch]) if ch.any() else float("nan"):.0f} | '
                     f'{np.median(us[~ch]):.0f} | '
-                    f'{np.median(ekf) if ekf else float("nan"):.0f} |')
+                    f'{np.median(ekf) if ekf else float("nan"):.0f} | {np.median(iters):.0f} |')
     return rows
 
 

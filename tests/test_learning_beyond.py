@@ -51,8 +51,9 @@ def test_defaults_are_off_and_bad_values_are_refused_by_name():
 
 # --- the filter on its own --------------------------------------------------------------------
 
-def _zoh_data(theta, theta_hat, K=150, dt=0.2, noise=0.0, seed=0):
-    cfg = load_config(None, [f'plant.batch_minutes={K * dt}', *ON])
+def _zoh_data(theta, theta_hat, K=150, dt=0.2, noise=0.0, seed=0, persist=None):
+    cfg = load_config(None, [f'plant.batch_minutes={K * dt}', *ON, *(
+        [f'mpc.adaptation.persist={persist}'] if persist else [])])
     u = 25.0 + 8.0 * np.sin(np.arange(K) / 9.0)
     d = np.full(K, 0.05)
     y = simulate(20.0, u, theta, d, dt) + noise * np.random.default_rng(seed).standard_normal(K + 1)
@@ -74,6 +75,27 @@ def test_filter_finds_a_theta_step_and_leaves_a_right_model_alone():
     f, c = _zoh_data(0.01, 0.09)  # 89 % lower: beyond max_rel, held at the bound
     assert f.saturated and c[-1] == 0.0
     assert np.all(f.trajectory(-1.0) >= 0.0)  # never outside [theta_min, theta_max]
+
+
+def test_a_correction_is_applied_only_once_shown_for_persist_samples_in_a_row():
+    f, c = _zoh_data(0.05, 0.09)
+    persist = f.persist
+    assert persist > 1
+    first = next(k for k, v in enumerate(c) if v != 0.0)
+    at_once = _zoh_data(0.05, 0.09, persist=1)[1]
+    assert first == next(k for k, v in enumerate(at_once) if v != 0.0) + persist - 1
+    # a crossing of the threshold shorter than persist never reaches the QP
+    K = 2 * persist + 1
+    u = np.full(K, 30.0)
+    y = simulate(20.0, u, 0.05, np.zeros(K), 0.2)  # model 0.09: delta moves at once
+    f.reset(np.full(K, 0.09), np.zeros(K), None)
+    script = iter([True] * (persist - 1) + [False] + [True] * persist)
+    f._shown = lambda: next(script)  # what the checks say, sample by sample
+    applied = []
+    for k in range(K):
+        f.step(k, y[k], u[k - 1] if k else 20.0)
+        applied.append(f.correction() != 0.0)
+    assert applied == [False] * (K - 1) + [True]
 
 
 def test_filter_restarts_its_state_after_a_gap_or_a_bad_measurement():
@@ -222,13 +244,17 @@ def test_converged_batches_no_worse_than_today(default_runs):
     assert on[6] < 0.5 * off[6]  # and batch 7, after the fouling, is caught
 
 
-def test_noise_0_3_stays_stable_and_no_batch_ends_worse(tmp_path):
+# m2 seed 4: in batch 4 a noise excursion crosses the threshold for 3 samples at the
+# window's end, shorter than persist
+@pytest.mark.parametrize('method, seed', [('m1_ls', 0), ('m2', 4)])
+def test_noise_0_3_stays_stable_and_no_batch_ends_worse(tmp_path, method, seed):
     """0.3 degC, three times the sensor noise the filter is told: it measures the noise
     itself, no false correction reaches batches 1-6, batch 7 is caught. (Batches after
     the step run on another history, so the sweep in scripts/compare_learning.py reports
     them separately.)"""
-    runs = {tag: run_offline(load_config(None, [*FAST, 'learner.method=m1_ls', 'batches=7',
-                                                'reactor.noise_std=0.3', *sets]), tmp_path / tag)
+    base = [*FAST, f'learner.method={method}', f'seed={seed}', 'batches=7',
+            'reactor.noise_std=0.3']
+    runs = {tag: run_offline(load_config(None, [*base, *sets]), tmp_path / tag)
             for tag, sets in (('off', []), ('on', ON))}
     off = [e['error_norm'] for e in runs['off']]
     on = [e['error_norm'] for e in runs['on']]

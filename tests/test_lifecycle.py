@@ -303,7 +303,9 @@ def test_plant_deactivated_mid_batch_holds_and_the_batch_runs_again(tmp_path):
     from mlmpc_ros import names, qos
     out = tmp_path / 'run'
     watcher = Watcher('lifecycle_watcher')
-    run = Campaign(out, batches=3)
+    # on the wall clock, 80 ms a sample: a 40-sample lockstep batch lasts ~0.1 s, and on a
+    # loaded machine it had ended before the deactivation reached the plant
+    run = Campaign(out, '--timing', 'realtime', '--rate-factor', '150', batches=3)
     aborted: list = []
     rclpy.init()
     node = Node('lifecycle_driver')
@@ -312,13 +314,15 @@ def test_plant_deactivated_mid_batch_holds_and_the_batch_runs_again(tmp_path):
                              if ev.event == BatchEvent.ABORTED else None, qos.EVENT)
     try:
         cid = campaign_id(out)
-        watcher.at(cid, 2, 10, campaign=run)
         plant = LifecycleClient(node, 'plant')
+        assert plant.change.wait_for_service(timeout_sec=60)
+        watcher.at(cid, 2, 10, campaign=run)
         assert plant.transition('deactivate')
         deadline = time.monotonic() + 10
         while not aborted and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.05)
-        assert aborted and aborted[0]['reason'].startswith('the plant was deactivated')
+        assert aborted, f'no ABORTED; last sample heard {watcher.samples[-1]}:\n{run.output}'
+        assert aborted[0]['reason'].startswith('the plant was deactivated')
         cfg = load_config(None, [])
         [u_held] = aborted[0]['safe_input']  # 'hold': the input it applied last
         assert cfg['mpc']['u_min'] <= u_held <= cfg['mpc']['u_max']

@@ -95,11 +95,12 @@ class CampaignRecorder:
             make_figures(self.out_dir, self.cfg['output']['tracking_batches'])
 
 
-def run_offline(cfg: dict, out_dir, progress=None) -> list[dict]:
+def run_offline(cfg: dict, out_dir, progress=None, plant=None) -> list[dict]:
     """Run cfg['batches'] batches of Algorithm 2; returns the summary entries.
 
-    progress(batch, n_batches, entry) is called after every batch."""
-    plant = make_plant(cfg)
+    progress(batch, n_batches, entry) is called after every batch; plant, if given, is
+    used instead of make_plant(cfg) (an experiment's wrapped plant)."""
+    plant = make_plant(cfg) if plant is None else plant
     ctrl = make_controller(cfg)
     learner = make_learner(cfg)
     reference = reference_trajectory(cfg)

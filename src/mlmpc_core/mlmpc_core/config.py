@@ -70,7 +70,9 @@ DEFAULTS: dict = {
             # while the model explains the data (mean innovation^2 / its variance over
             # ~window samples below nis_max), and never once held at its bound for a window
             'z_apply': 3.0, 'dead_rel': 0.25, 'nis_max': 3.0, 'window': 25,
-            'persist': 1,  # samples in a row the data must show it before it is applied
+            # samples in a row the data must show it before it is applied: a step of theta
+            # persists, a noise excursion across the threshold lasts 1-3 samples
+            'persist': 5,
             'apply_tol': 1.0e-3,  # 1/min, change that is passed on to the QP
         },
     },
