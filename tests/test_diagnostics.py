@@ -37,11 +37,15 @@ def test_missed_sample_turns_the_plant_warn_and_logs_hold_diagnostics(tmp_path):
     out = tmp_path / 'run'
     # realtime, 10 samples a wall second: a batch of 40 samples lasts 4 s, so the MPC can
     # be stopped mid-batch (lockstep runs a batch in a fraction of a second); the plant
-    # then applies its safe input at every tick, a missed sample each.
+    # then applies its safe input at every tick, a missed sample each. The plant's ERROR
+    # bound on missed samples is off here: at the default (10) the WARN would last about
+    # one second, one 1 Hz status, and a status that comes late is already an ERROR.
     argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out), '--set', 'batches=2',
             '--set', 'plant.batch_minutes=8.0', '--set', 'output.figures=false',
             '--timing', 'realtime', '--rate-factor', '120',
-            '--param', 'plant.input_timeout_s=1.0', '--hmi', '--hmi-port', str(free_port())]
+            '--param', 'plant.input_timeout_s=1.0',
+            '--param', 'plant.diag.missed_samples.error=0.0',
+            '--hmi', '--hmi-port', str(free_port())]
     with open(tmp_path / 'launcher.txt', 'wb') as log:
         launcher = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT,
                                     start_new_session=True)

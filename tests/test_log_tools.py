@@ -149,6 +149,28 @@ def test_replay_refuses_a_damaged_log_and_unknown_topics(campaign, tmp_path):
 
 # ------------------------------------------------------------------ offline estimation
 
+def test_an_applied_proposal_missing_from_the_log_is_marked_and_the_batch_still_reads(
+        campaign):
+    """The MPC killed after the plant applied its input, before the learner heard the
+    proposal: the batch reads with the applied input, that sample marked unrecorded."""
+    from mlmpc_core.config import load_config
+    from mlmpc_learner.log_tools import UNRECORDED, batch_from_log
+    from mlmpc_ros import names
+    cfg = load_config(campaign / 'config.yaml')
+    whole = read_batch_log(campaign / 'batch_002.mcap')
+    data, results, _ = batch_from_log(whole, cfg, 2)
+    cut = read_batch_log(campaign / 'batch_002.mcap')
+    proposals = cut['topics'][names.CONTROL_INPUT]['messages']
+    cut['topics'][names.CONTROL_INPUT]['messages'] = [
+        p for p in proposals if p[2].sample != K - 1]
+    assert len(cut['topics'][names.CONTROL_INPUT]['messages']) == len(proposals) - 1
+    data_cut, results_cut, _ = batch_from_log(cut, cfg, 2)
+    assert [r.status for r in results_cut[:-1]] == [r.status for r in results[:-1]]
+    assert results[-1].status != UNRECORDED and results_cut[-1].status == UNRECORDED
+    assert np.array_equal(results_cut[-1].u, data.u[-1]) and not results_cut[-1].fallback
+    assert np.array_equal(data_cut.u, data.u) and np.array_equal(data_cut.y, data.y)
+
+
 def test_estimate_from_logs_matches_live_and_pushes(campaign, tmp_path):
     est = tmp_path / 'est.json'
     rep = script('estimate_from_logs.py', campaign / 'batch_001.mcap',

@@ -63,6 +63,22 @@ def test_samples_before_the_plants_answer_count_and_proposals_in_flight_hold_the
     assert kinds(sup.proposal(K - 1, 0.1)) == [('finish', 1, 1)]
 
 
+def test_a_proposal_that_died_with_the_mpc_holds_the_close_only_report_s_after_end():
+    # the MPC killed after the plant applied its last input, before the learner heard it
+    t = Timeouts(report_s=2.0)
+    sup = BatchSupervisor(1, K, t)
+    sup.graph_ready(0.0)
+    sup.model_answer(True, '', 0.0)
+    sup.start_answer(True, '', 0.0)
+    for k in range(K + 1):
+        if k < K - 1:
+            sup.proposal(k, 1.0)
+        sup.measurement(k, True, 1.0)
+    assert sup.end(1.0) == [] and sup.clock_of_last_sample(1.0) == []
+    assert sup.tick(2.9) == [] and sup.phase == Phase.RUNNING
+    assert kinds(sup.tick(3.1)) == [('finish', 1, 1)]
+
+
 def test_held_samples_need_no_proposal_and_a_missing_report_only_delays():
     t = Timeouts(report_s=2.0)
     sup = BatchSupervisor(1, K, t)

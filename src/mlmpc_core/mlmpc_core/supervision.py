@@ -43,7 +43,7 @@ class Timeouts:
     plant_wait_s: float = 120.0  # how long a deferred start or push is retried
     sample_s: float = 15.0       # no sample for this long inside a run: abort the attempt
     end_s: float = 10.0          # after the last sample: wait for the plant's END
-    report_s: float = 2.0        # after END: wait for the MPC's report
+    report_s: float = 2.0        # after END: wait for what the MPC sent (report, proposals)
     max_attempts: int = 3
 
 
@@ -71,11 +71,14 @@ class RunRecord:
         return self.last_sample >= self.n_samples
 
     def complete(self, now: float, t: Timeouts) -> bool:
+        """Every sample and END are in, and what the MPC sends (the proposals of inputs
+        the plant applied, its report) is in too or has had report_s after END: an MPC
+        killed after its last input reached the plant takes the rest down with it."""
         if not self.all_samples() or self.end_at is None:
             return False
-        if not self.fresh <= self.proposals:  # applied inputs whose proposal is in flight
-            return False
-        return (self.report and self.last_clock) or now - self.end_at > t.report_s
+        if now - self.end_at > t.report_s:
+            return True
+        return self.report and self.last_clock and self.fresh <= self.proposals
 
 
 class BatchSupervisor:

@@ -39,8 +39,8 @@ from mlmpc_core.supervision import BatchSupervisor, Phase, Timeouts
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
 from mlmpc_learner.bag import BatchLogError, BatchLogWriter, read_batch_log
-from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_log, \
-    write_estimates
+from mlmpc_learner.log_tools import PASSIVE_FRAME, UNRECORDED, batch_from_log, \
+    model_from_log, write_estimates
 from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
     recover
 from mlmpc_learner.warm_start import batch1_candidate
@@ -78,7 +78,8 @@ TIMEOUT_PARAMS = {  # parameter -> (Timeouts field, description)
     'sample_timeout_s': ('sample_s', 'no sample for this long in a running batch: the '
                          'attempt is aborted and the batch runs again'),
     'end_timeout_s': ('end_s', "wall seconds to wait for the plant's END after the last sample"),
-    'report_timeout_s': ('report_s', "wall seconds to wait for the MPC's report after END"),
+    'report_timeout_s': ('report_s', 'wall seconds to wait for what the MPC sent (its report, '
+                         'the proposals of applied inputs) after END'),
 }
 
 
@@ -549,6 +550,10 @@ class LearnerNode(ManagedNode):
             faults.append({'kind': 'held_samples', 'count': len(held), 'samples': held})
         if late:
             faults.append({'kind': 'late_inputs', 'count': len(late), 'samples': late})
+        unrecorded = [k for k, r in enumerate(results) if r.status == UNRECORDED]
+        if unrecorded:  # not degraded: the MPC ran those samples, only its copy is lost
+            faults.append({'kind': 'unrecorded_proposals', 'count': len(unrecorded),
+                           'samples': unrecorded})
         joined = self.report.get('joined_at')
         if joined is not None:
             faults.append({'kind': 'mpc_joined', 'sample': joined})

@@ -48,6 +48,8 @@ def log_batch(log: dict, path=None) -> int:
 
 
 _NOT_FRESH = {MeasurementMsg.INPUT_HELD: 'held', MeasurementMsg.INPUT_REJECTED: 'rejected'}
+# status of an applied input whose proposal is not in the log
+UNRECORDED = 'unrecorded'
 
 
 def batch_from_log(log: dict, cfg: dict, batch: int):
@@ -56,7 +58,8 @@ def batch_from_log(log: dict, cfg: dict, batch: int):
     The inputs are what the plant applied (each measurement's u_applied), never the MPC's
     proposals. The ControlResults are per sample: the proposal the plant applied, or, where
     it applied its safe input instead, a fallback result with that input, status
-    'held' / 'rejected' and no solve time."""
+    'held' / 'rejected' and no solve time; an applied proposal missing from the log gives
+    the input applied, status UNRECORDED and no solve time."""
     meas = sorted((msg for _, _, msg in log['topics'][names.MEASUREMENT]['messages']
                    if msg.batch == batch), key=lambda m: m.sample)
     proposals = {int(msg.sample): msg for _, _, msg in
@@ -72,10 +75,10 @@ def batch_from_log(log: dict, cfg: dict, batch: int):
     results = []
     for k, (u, m) in enumerate(zip(applied, meas[1:])):
         status = _NOT_FRESH.get(int(m.input_status))
-        if status is None:
-            if k not in proposals:
-                raise ValueError(f'batch {batch} log is incomplete: no proposal for sample '
-                                 f'{k}, which the plant applied')
+        if status is None and k not in proposals:
+            # the MPC's input, applied, but its proposal died in flight with the MPC
+            results.append(ControlResult(u=u, status=UNRECORDED, solve_us=float('nan')))
+        elif status is None:
             results.append(control_from_msg(proposals[k]))
         else:
             results.append(ControlResult(u=u, status=status, solve_us=float('nan'),
