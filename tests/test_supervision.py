@@ -23,6 +23,16 @@ def run_batch(sup, now, fresh=True):
     return out
 
 
+def running(n_batches, timeouts):
+    """A supervisor whose batch 1 the plant has just started."""
+    sup = BatchSupervisor(n_batches, K, timeouts)
+    sup.graph_ready(0.0)
+    sup.model_answer(True, '', 0.0)
+    sup.start_answer(True, '', 0.0)
+    assert sup.phase == Phase.RUNNING
+    return sup
+
+
 def test_a_clean_campaign_runs_every_batch_once_in_order():
     sup = BatchSupervisor(2, K, Timeouts())
     assert sup.phase == Phase.WAITING_FOR_GRAPH
@@ -48,10 +58,7 @@ def test_samples_before_the_plants_answer_count_and_proposals_in_flight_hold_the
     assert run_batch(sup, 0.1) == []
     assert kinds(sup.start_answer(True, '', 0.2)) == [('finish', 1, 1)]
 
-    sup = BatchSupervisor(1, K, Timeouts())
-    sup.graph_ready(0.0)
-    sup.model_answer(True, '', 0.0)
-    sup.start_answer(True, '', 0.0)
+    sup = running(1, Timeouts())
     for k in range(K + 1):
         sup.measurement(k, True, 0.1)
     sup.end(0.1)
@@ -66,10 +73,7 @@ def test_samples_before_the_plants_answer_count_and_proposals_in_flight_hold_the
 def test_a_proposal_that_died_with_the_mpc_holds_the_close_only_report_s_after_end():
     # the MPC killed after the plant applied its last input, before the learner heard it
     t = Timeouts(report_s=2.0)
-    sup = BatchSupervisor(1, K, t)
-    sup.graph_ready(0.0)
-    sup.model_answer(True, '', 0.0)
-    sup.start_answer(True, '', 0.0)
+    sup = running(1, t)
     for k in range(K + 1):
         if k < K - 1:
             sup.proposal(k, 1.0)
@@ -81,10 +85,7 @@ def test_a_proposal_that_died_with_the_mpc_holds_the_close_only_report_s_after_e
 
 def test_held_samples_need_no_proposal_and_a_missing_report_only_delays():
     t = Timeouts(report_s=2.0)
-    sup = BatchSupervisor(1, K, t)
-    sup.graph_ready(0.0)
-    sup.model_answer(True, '', 0.0)
-    sup.start_answer(True, '', 0.0)
+    sup = running(1, t)
     for k in range(K + 1):
         sup.measurement(k, False, 1.0)  # every interval held: the MPC was dead
     assert sup.end(1.0) == []
@@ -128,10 +129,7 @@ def test_a_refused_start_for_good_fails_the_campaign():
 
 def test_silence_aborts_the_attempt_and_the_batch_runs_again_up_to_max_attempts():
     t = Timeouts(sample_s=3.0, max_attempts=2)
-    sup = BatchSupervisor(2, K, t)
-    sup.graph_ready(0.0)
-    sup.model_answer(True, '', 0.0)
-    sup.start_answer(True, '', 0.0)
+    sup = running(2, t)
     sup.measurement(0, False, 0.5)
     sup.measurement(1, True, 0.6)
     assert sup.tick(3.5) == []
@@ -147,10 +145,7 @@ def test_silence_aborts_the_attempt_and_the_batch_runs_again_up_to_max_attempts(
 
 
 def test_all_samples_without_end_are_learned_after_the_end_timeout():
-    sup = BatchSupervisor(1, K, Timeouts(end_s=4.0))
-    sup.graph_ready(0.0)
-    sup.model_answer(True, '', 0.0)
-    sup.start_answer(True, '', 0.0)
+    sup = running(1, Timeouts(end_s=4.0))
     for k in range(K + 1):
         if k < K:
             sup.proposal(k, 1.0)
