@@ -172,6 +172,14 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
             set(held['samples'])
         assert {k for k, s in status.items() if s != Measurement.INPUT_HELD} == \
             set(range(K)) - set(held['samples'])
+        # a proposal the plant applied can die in flight to the learner with the MPC: it
+        # is named, and it can only be one of the last before the kill
+        log = read_batch_log(out / 'batch_002.mcap')
+        logged = {m.sample for _, _, m in log['topics'][names.CONTROL_INPUT]['messages']}
+        unrecorded = [k for f in _faults(hit, 'unrecorded_proposals') for k in f['samples']]
+        assert set(range(K)) - set(held['samples']) - logged == set(unrecorded)
+        first_held = held['samples'][0]
+        assert unrecorded == list(range(first_held - len(unrecorded), first_held)), unrecorded
         _same_error_norms([first], baseline, {1})
         assert hit['error_norm'] != baseline[2]  # it ran on held inputs: a different batch
     else:

@@ -87,9 +87,11 @@ def test_a_fleet_gives_each_units_own_numbers(tmp_path):
 
 
 def test_a_killed_container_takes_only_its_units_nodes(tmp_path):
-    """The process hosting the MPCs of units 1 and 2 is killed in batch 2: it is started
-    again, both its units record the restart and finish; units 3 and 4, whose MPCs run
-    in another process, never notice and give their offline numbers to 1e-9."""
+    """The process hosting the MPCs of units 1 and 2 is killed once unit 1's first batch
+    log is written (unit 2 wherever its own batches stand: late in batch 1, or between
+    batches): it is started again, both its units record the restart and finish; units 3
+    and 4, whose MPCs run in another process, never notice and give their offline numbers
+    to 1e-9."""
     out = tmp_path / 'fleet'
     run = _fleet(out)
     try:
