@@ -191,12 +191,12 @@ def part_noise03(r: Runner, seeds) -> list[str]:
                      for t in ('on', 'redraw')}
             for t in later:
                 later[t] += ratio[t][7:10]
-            on, fallbacks = res[f'n03_{m}_on_s{s}'], res[f'n03_{m}_off_s{s}']['fallbacks']
+            on, off_fallbacks = res[f'n03_{m}_on_s{s}'], res[f'n03_{m}_off_s{s}']['fallbacks']
             rows.append(f'| {m} | {s} | {max(ratio["on"][:6]):.4f} | {sum(on["applied"][:6])} | '
                         + ' | '.join(', '.join(f'{v:.4f}' for v in ratio[t][7:10])
                                      for t in ('on', 'redraw'))
                         + f' | {off[6]:.2f} -> {on["error_norm"][6]:.2f} | '
-                        f'{fallbacks} / {on["fallbacks"]} |')
+                        f'{off_fallbacks} / {on["fallbacks"]} |')
     rows.append('')
     for t, text in (('on', 'adaptation on'), ('redraw', 'off, batch 7 redrawn')):
         v = sorted(later[t])

@@ -157,14 +157,13 @@ def test_an_applied_proposal_missing_from_the_log_is_marked_and_the_batch_still_
     from mlmpc_learner.log_tools import UNRECORDED, batch_from_log
     from mlmpc_ros import names
     cfg = load_config(campaign / 'config.yaml')
-    whole = read_batch_log(campaign / 'batch_002.mcap')
-    data, results, _ = batch_from_log(whole, cfg, 2)
-    cut = read_batch_log(campaign / 'batch_002.mcap')
-    proposals = cut['topics'][names.CONTROL_INPUT]['messages']
-    cut['topics'][names.CONTROL_INPUT]['messages'] = [
+    log = read_batch_log(campaign / 'batch_002.mcap')
+    data, results, _ = batch_from_log(log, cfg, 2)
+    proposals = log['topics'][names.CONTROL_INPUT]['messages']
+    log['topics'][names.CONTROL_INPUT]['messages'] = [
         p for p in proposals if p[2].sample != K - 1]
-    assert len(cut['topics'][names.CONTROL_INPUT]['messages']) == len(proposals) - 1
-    data_cut, results_cut, _ = batch_from_log(cut, cfg, 2)
+    assert len(log['topics'][names.CONTROL_INPUT]['messages']) == len(proposals) - 1
+    data_cut, results_cut, _ = batch_from_log(log, cfg, 2)
     assert [r.status for r in results_cut[:-1]] == [r.status for r in results[:-1]]
     assert results[-1].status != UNRECORDED and results_cut[-1].status == UNRECORDED
     assert np.array_equal(results_cut[-1].u, data.u[-1]) and not results_cut[-1].fallback

@@ -75,14 +75,13 @@ def batch_from_log(log: dict, cfg: dict, batch: int):
     results = []
     for k, (u, m) in enumerate(zip(applied, meas[1:])):
         status = _NOT_FRESH.get(int(m.input_status))
-        if status is None and k not in proposals:
-            # the MPC's input, applied, but its proposal died in flight with the MPC
-            results.append(ControlResult(u=u, status=UNRECORDED, solve_us=float('nan')))
-        elif status is None:
-            results.append(control_from_msg(proposals[k]))
-        else:
+        if status is not None:
             results.append(ControlResult(u=u, status=status, solve_us=float('nan'),
                                          fallback=True))
+        elif k in proposals:
+            results.append(control_from_msg(proposals[k]))
+        else:  # the MPC's input, applied, but its proposal died in flight with the MPC
+            results.append(ControlResult(u=u, status=UNRECORDED, solve_us=float('nan')))
     data = batch_data(batch, cfg['plant']['dt'], [measurement_from_msg(m) for m in meas],
                       applied, reference_trajectory(cfg))
     ends = [msg for _, _, msg in log['topics'].get(names.BATCH_EVENT, {}).get('messages', [])
