@@ -124,7 +124,7 @@ def main() -> int:
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     args = ap.parse_args()
     cfg = load_config(None, [f'batches={args.batches}', *args.set])
-    k = n_samples(cfg)
+    k = cfg.n_samples
     options = ['--deployment', args.deployment] if args.deployment else []
     where = f'on {Path(args.deployment).stem}' if args.deployment else 'on one host'
     print(f'{args.mode} fleet {where}, {args.batches} batch(es) of {k} samples per unit, '

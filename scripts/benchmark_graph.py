@@ -74,7 +74,7 @@ def main() -> int:
     args = ap.parse_args()
     cfg = load_config(REPO / 'config' / 'reactor_default.yaml',
                       ['output.figures=false', *args.set])
-    sim_s = cfg['batches'] * cfg['plant']['batch_minutes'] * 60.0
+    sim_s = cfg.batches * cfg.plant.batch_minutes * 60.0
     placements = {'one host': []}
     if args.deployment:
         load_deployment(args.deployment, list(GRAPH))  # refused here if it is bad

@@ -109,12 +109,12 @@ def main():
     args = ap.parse_args()
     cfg = load_config(None, args.set + ['mpc.solver=osqp'])
     cfg_daqp = load_config(None, args.set + ['mpc.solver=daqp'])
-    K = n_samples(cfg)
+    K = cfg.n_samples
     plant = make_plant(cfg)
     mpc, mpc_daqp = MlMpc(cfg), MlMpc(cfg_daqp)
     dense = DenseRebuild(mpc)
-    model = LpvModel(1, np.full(K, cfg['learner']['theta_hat0']),
-                     np.full(K, cfg['learner']['d_hat0']))
+    model = LpvModel(1, np.full(K, cfg.learner.theta_hat0),
+                     np.full(K, cfg.learner.d_hat0))
     t = {name: [] for name in ('dense', 'osqp', 'daqp', 'fresh')}
     start = {'dense': [], 'osqp': [], 'daqp': []}
     iters, c_solve = [], []

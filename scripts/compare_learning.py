@@ -286,7 +286,7 @@ def part_qpcost() -> list[str]:
     import numpy as np
     from mlmpc_core.campaign import run_batch
     from mlmpc_core.config import load_config
-    from mlmpc_core.controllers import make_controller, make_learner
+    from mlmpc_core.methods import make_controller, make_learner
     from mlmpc_core.plants import make_plant
     from mlmpc_core.reference import reference_trajectory
     rows = ['| batch 7, m1_ls, seed 0 | samples | P updates | median us / sample | '

@@ -74,14 +74,14 @@ def main(argv=None) -> int:
         cfg = load_config(src, overrides)
         # in batch order, so a MODEL_KEPT batch can take the model of the batch before
         order = sorted(paths, key=lambda p: log_batch(read_batch_log(p), p))
-        from mlmpc_core.controllers import make_learner
+        from mlmpc_core.methods import make_learner
         est = make_learner(cfg)
         rows, previous = [], None
         for path in order:
             model, batch, previous = estimate_from_log(path, cfg, est, previous)
             rows.append((model, batch, path.name))
             print(f'{path.name}: batch {batch} -> model for batch {model.batch} '
-                  f'({cfg["learner"]["method"]}): theta_hat mean {model.theta_hat.mean():.6g}, '
+                  f'({cfg.learner.method}): theta_hat mean {model.theta_hat.mean():.6g}, '
                   f'd_hat mean {model.d_hat.mean():.6g}')
     except ConfigError as exc:
         print(f'estimate: config error: {exc}', file=sys.stderr)
@@ -90,13 +90,13 @@ def main(argv=None) -> int:
         print(f'estimate: {exc}', file=sys.stderr)
         return 1
     except (ValueError, FloatingPointError, np_linalg_error()) as exc:
-        print(f'estimate: estimator {cfg["learner"]["method"]} failed: '
+        print(f'estimate: estimator {cfg.learner.method} failed: '
               f'{type(exc).__name__}: {exc}', file=sys.stderr)
         return 1
-    out = write_estimates(args.out, rows, cfg['learner']['method'])
+    out = write_estimates(args.out, rows, cfg.learner.method)
     print(f'{len(rows)} estimate(s) -> {out}')
     if args.push:
-        return push(rows[-1][0], cfg['learner']['method'], args.timeout)
+        return push(rows[-1][0], cfg.learner.method, args.timeout)
     return 0
 
 

@@ -41,11 +41,11 @@ W_GLYCOL, W_ENERGY, W_T, T_MAX = 2.0, 0.05, 1.0, 478.0
 
 
 def simulate(col, cfg, Q, L, n_out=None):
-    r = cfg['rbd']
-    t_end = cfg['plant']['batch_minutes'] * 60.0
+    r = cfg.rbd
+    t_end = cfg.plant.batch_minutes * 60.0
     edges = np.linspace(0.0, t_end, len(Q) + 1)
-    Y = col.initial_state(r['n_acid0'], r['n_glycol0'], r['T0'], r['tray_weir'], r['drum0'],
-                          r['n_water0'])
+    Y = col.initial_state(r.n_acid0, r.n_glycol0, r.T0, r.tray_weir, r.drum0,
+                          r.n_water0)
     ts, Ys = [0.0], [Y]
     for i in range(len(Q)):
         col.Q, col.L_set = float(Q[i]), float(L[i])
@@ -62,15 +62,15 @@ def simulate(col, cfg, Q, L, n_out=None):
 
 
 def objective_terms(cfg, Yend, Ts, Q):
-    r = cfg['rbd']
+    r = cfg.rbd
     nR = Yend[I_NR]
     acid = nR[0] + nR[1] + nR[2]
     glycol_lost = Yend[I_ND][2]
-    t_end = cfg['plant']['batch_minutes'] * 60.0
+    t_end = cfg.plant.batch_minutes * 60.0
     energy = np.sum(Q) * t_end / len(Q)
     over = np.maximum(0.0, np.asarray(Ts) - T_MAX)
-    return {'acid': acid / r['n_acid0'], 'glycol': W_GLYCOL * glycol_lost / r['n_glycol0'],
-            'energy': W_ENERGY * energy / (r['n_acid0'] * 1e5), 'T': W_T * float(over @ over)}
+    return {'acid': acid / r.n_acid0, 'glycol': W_GLYCOL * glycol_lost / r.n_glycol0,
+            'energy': W_ENERGY * energy / (r.n_acid0 * 1e5), 'T': W_T * float(over @ over)}
 
 
 def main(argv=None):
@@ -79,8 +79,8 @@ def main(argv=None):
     ap.add_argument('--lbfgs-iter', type=int, default=15)
     args = ap.parse_args(argv)
     cfg = load_config(REPO / 'config' / 'rbd_m1.yaml')
-    col = RbdColumn(cfg['rbd'])
-    t_end = cfg['plant']['batch_minutes'] * 60.0
+    col = RbdColumn(cfg.rbd)
+    t_end = cfg.plant.batch_minutes * 60.0
     check = np.linspace(0.0, t_end, 61)[1:]
 
     def unpack(z):
@@ -111,7 +111,7 @@ def main(argv=None):
             res = res2
     Q, L = unpack(res.x)
     print(f'optimum J = {res.fun:.5f} after {nfev} simulations, {time.time() - t0:.0f} s')
-    dt_s = cfg['plant']['dt'] * 60.0
+    dt_s = cfg.plant.dt * 60.0
     t_s = np.arange(0.0, t_end + 0.5 * dt_s, dt_s)
     Yend, ts, Ys = simulate(col, cfg, Q, L, t_s[1:])
     terms = objective_terms(cfg, Yend, Ys[1:, I_TR], Q)

@@ -147,9 +147,9 @@ def run_fleet(ap, args, deployment) -> int:
     extra.update(wall_s=time.monotonic() - started, failed_units=failed)
     summary = summarise(out, plans, extra)
     for p in plans:
-        if p.cfg['output']['figures'] and (out / p.name / 'summary.json').is_file():
-            from mlmpc_core.figures import make_figures
-            make_figures(out / p.name, p.cfg['output']['tracking_batches'])
+        if p.cfg.output.figures and (out / p.name / 'summary.json').is_file():
+            from mlmpc_core.case_study import make_figures
+            make_figures(out / p.name, p.cfg.output.tracking_batches)
     for row in summary['across_units']:
         print(f"batch {row['batch']}: {row['units']} units, error_norm median "
               f"{row['error_norm_median']:.4f} (min {row['error_norm_min']:.4f}, max "
@@ -255,7 +255,7 @@ def main(argv=None) -> int:
     cfg = plan.cfg
     if plan.mode == 'complete':
         print(f'the campaign in {plan.out_dir} is already complete ({len(plan.done)} of '
-              f'{cfg["batches"]} batches); nothing to do')
+              f'{cfg.batches} batches); nothing to do')
         return 0
     if args.offline:
         from mlmpc_core.campaign import run_offline
@@ -286,7 +286,7 @@ def main(argv=None) -> int:
         if plan.resume:
             last = max(plan.done, default=0)
             print(f'resuming campaign {campaign.campaign_id} in {plan.out_dir} after batch '
-                  f'{last} ({len(plan.done)} of {cfg["batches"]} done)', flush=True)
+                  f'{last} ({len(plan.done)} of {cfg.batches} done)', flush=True)
         def run():
             from mlmpc_bringup.campaign import run_ros
             return run_ros(cfg, out, node_params=node_params, progress=print_progress,
@@ -303,10 +303,10 @@ def main(argv=None) -> int:
               f"{max(lat):.2f} ms, missed samples {sum(e['missed_samples'] for e in entries)}")
         for failure in campaign['failures']:
             print(f"learner failure: {failure}")
-        if cfg['output']['figures']:
-            from mlmpc_core.figures import make_figures
-            make_figures(out, cfg['output']['tracking_batches'])
-    print(f"method {cfg['learner']['method']}: {len(entries)} batches, "
+        if cfg.output.figures:
+            from mlmpc_core.case_study import make_figures
+            make_figures(out, cfg.output.tracking_batches)
+    print(f"method {cfg.learner.method}: {len(entries)} batches, "
           f"summary in {out / 'summary.json'}")
     return 0
 

@@ -86,7 +86,7 @@ def test_same_seed_same_numbers(m1_run, tmp_path):
 
 def test_nmpc_step_matches_the_plant_integration_and_finite_differences():
     cfg = load_config()
-    p, theta = cfg['reactor'], theta_for_batch(cfg, 1)
+    p, theta = cfg.reactor, cfg.theta_for_batch(1)
     x0, u, dt = np.array([27.0, 0.5]), 38.0, 0.2
     (T1, C1), Phi, S = step_sens(get_case('reactor').exact_model(cfg, 1), x0, u, dt, 4)
     ref = solve_ivp(reactor_rhs, (0, dt), x0, method='Radau', jac=reactor_jacobian,
@@ -112,20 +112,20 @@ def test_nmpc_respects_bounds_and_beats_the_unlearned_mpc(tmp_path):
     cfg = short_cfg('nmpc', *over)
     ctrl = NmpcController(cfg)
     plant = make_plant(cfg)
-    m = cfg['mpc']
-    u_prev = np.full(plant.n_samples, m['u_init'])
+    m = cfg.mpc
+    u_prev = np.full(plant.n_samples, m.u_init)
     errs = []
     for batch in (1, 2):
         ctrl.start_batch(LpvModel(batch, np.zeros(60), np.zeros(60)))
         meas = plant.start_batch(batch)
-        us, last, err = [], m['u_init'], []
+        us, last, err = [], m.u_init, []
         for k in range(plant.n_samples):
             res = ctrl.compute(k, meas.y, meas.x)
             assert not res.fallback and res.status == 'solved'
             u = float(res.u[0])
-            assert m['u_min'] - 1e-9 <= u <= m['u_max'] + 1e-9
-            assert m['du_min'] - 1e-9 <= u - last <= m['du_max'] + 1e-9
-            assert m['Du_min'] - 1e-9 <= u - u_prev[k] <= m['Du_max'] + 1e-9
+            assert m.u_min - 1e-9 <= u <= m.u_max + 1e-9
+            assert m.du_min - 1e-9 <= u - last <= m.du_max + 1e-9
+            assert m.Du_min - 1e-9 <= u - u_prev[k] <= m.Du_max + 1e-9
             us.append(u)
             last = u
             meas = plant.step(res.u)

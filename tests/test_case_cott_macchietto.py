@@ -21,7 +21,7 @@ import pytest
 from mlmpc_core.campaign import run_batch, run_offline
 from mlmpc_core.case_study import available, get_case
 from mlmpc_core.config import ConfigError, load_config
-from mlmpc_core.controllers import make_controller, make_learner
+from mlmpc_core.methods import make_controller, make_learner
 from mlmpc_core.controllers.nmpc import step_sens
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -31,8 +31,8 @@ PLUGIN = '''
 import numpy as np
 
 from mlmpc_core.case_study import CaseStudy
-from mlmpc_core.config import ConfigError, check_number, n_samples
 from mlmpc_core.data import Measurement
+from mlmpc_core.section import Section, section, setting
 from mlmpc_core.plants.guards import check_next_sample, check_truth_batch, one_finite_input
 
 
@@ -40,13 +40,13 @@ class TankPlant:
     nx, ny, nu = 1, 1, 1
 
     def __init__(self, cfg):
-        self.p = cfg['tank']
-        self.n_samples, self.dt = n_samples(cfg), float(cfg['plant']['dt'])
-        self.seed = int(cfg['seed'])
-        self.batch, self.k, self.theta = None, 0, float(self.p['theta'])
+        self.p = cfg.tank
+        self.n_samples, self.dt = cfg.n_samples, float(cfg.plant.dt)
+        self.seed = int(cfg.seed)
+        self.batch, self.k, self.theta = None, 0, float(self.p.theta)
 
     def _measure(self):
-        y = self._x[self.k] + self.p['noise_std'] * self._noise[self.k]
+        y = self._x[self.k] + self.p.noise_std * self._noise[self.k]
         return Measurement(batch=self.batch, k=self.k, t=self.k * self.dt, y=np.array([y]),
                            x=np.array([y]))
 
@@ -55,7 +55,7 @@ class TankPlant:
         self._noise = np.random.default_rng([self.seed, self.batch]).standard_normal(
             self.n_samples + 1)
         self._x = np.full(self.n_samples + 1, np.nan)
-        self._x[0] = self.p['T0']
+        self._x[0] = self.p.T0
         self._u = np.full(self.n_samples, np.nan)
         return self._measure()
 
@@ -63,40 +63,54 @@ class TankPlant:
         check_next_sample(self)
         u = one_finite_input(u, 'tank input')
         a = np.exp(-self.theta * self.dt)
-        self._x[self.k + 1] = a * self._x[self.k] + (1 - a) * (u + self.p['d'] / self.theta)
+        self._x[self.k + 1] = a * self._x[self.k] + (1 - a) * (u + self.p.d / self.theta)
         self._u[self.k] = u
         self.k += 1
         return self._measure()
 
     def truth(self, batch):
         check_truth_batch(self, batch)
-        return {'theta': self.theta, 'd': np.full(self.n_samples, self.p['d']),
+        return {'theta': self.theta, 'd': np.full(self.n_samples, self.p.d),
                 'x': self._x[:, None].copy(), 'y': self._x[:, None].copy(),
                 'u': self._u.copy()}
 
 
+@section
+class TankSettings(Section):
+    theta: float = setting(0.2, positive=True)
+    d: float = 0.5
+    T0: float = 20.0
+    noise_std: float = setting(0.05, nonneg=True)
+
+
 class TankCase(CaseStudy):
     name = 'tank'
-    defaults = {'theta': 0.2, 'd': 0.5, 'T0': 20.0, 'noise_std': 0.05}
+    settings = TankSettings
+    generic_defaults = {
+        'plant': {'dt': 0.2, 'batch_minutes': 80.0},
+        'reference': {'points': [[0.0, 20.0], [20.0, 30.0], [80.0, 30.0]]},
+        'mpc': {'Q': 1.0e6, 'R': 1.0e6, 'P': 1.0e6, 'u_min': 10.0, 'u_max': 50.0,
+                'du_min': -1.0, 'du_max': 1.0, 'Du_min': -10.0, 'Du_max': 10.0,
+                'u_init': 20.0, 'inaccurate_tol': 1e-4,
+                'adaptation': {'meas_std': 0.1, 'model_std': 0.01, 'theta_std0': 0.05,
+                               'theta_walk': 1.0e-4, 'apply_tol': 1.0e-3}},
+        'learner': {'theta_hat0': 3.0, 'theta_max': 5.0, 'm2': {'noise_floor': 0.01},
+                    'm3': {'gamma_theta': 0.1, 'eps': 0.01}},
+        'nmpc': {'tol': 1e-3},
+    }
     methods = ('m1', 'm2', 'none', 'nmpc')
     plant_class = TankPlant
 
-    def validate(self, cfg):
-        check_number(cfg, 'tank.theta', positive=True)
-        check_number(cfg, 'tank.d')
-        check_number(cfg, 'tank.T0')
-        check_number(cfg, 'tank.noise_std', nonneg=True)
-
     def constitutive_disturbance(self, cfg, x):
-        return np.full(x.shape[0], float(cfg['tank']['d']))
+        return np.full(x.shape[0], float(cfg.tank.d))
 
     def theta_for_batch(self, cfg, batch):
-        return float(cfg['tank']['theta'])
+        return float(cfg.tank.theta)
 
     def exact_model(self, cfg, batch):
         from mlmpc_core.controllers.nmpc import ExactModel
-        theta, d = float(cfg['tank']['theta']), float(cfg['tank']['d'])
-        return ExactModel(nx=1, x0=(float(cfg['tank']['T0']),),
+        theta, d = float(cfg.tank.theta), float(cfg.tank.d)
+        return ExactModel(nx=1, x0=(float(cfg.tank.T0),),
                           derivatives=lambda x, u: ((-theta * (x[0] - u) + d,), ((-theta,),),
                                                     (theta,)))
 
@@ -148,10 +162,11 @@ def test_builtin_case_studies_are_registered_entry_points():
 def test_plugin_found_and_its_section_is_the_only_case_section(plugin_dir):
     assert 'tank' in case_study.available()
     cfg = load_config(None, SHORT)
-    assert cfg['tank'] == {'theta': 0.2, 'd': 0.5, 'T0': 20.0, 'noise_std': 0.05}
+    assert cfg.tank.to_dict() == {'theta': 0.2, 'd': 0.5, 'T0': 20.0, 'noise_std': 0.05}
+    assert cfg.tank is cfg.case
     # no other case study's keys: only the generic plant keys and its own section
-    assert set(cfg['plant']) == {'kind', 'dt', 'batch_minutes'}
-    assert 'rbd' not in cfg
+    assert set(cfg.plant.to_dict()) == {'kind', 'dt', 'batch_minutes'}
+    assert 'rbd' not in cfg.to_dict() and 'reactor' not in cfg.to_dict()
     assert io_sizes(cfg) == (1, 1) and type(make_plant(cfg)).__name__ == 'TankPlant'
     with pytest.raises(ConfigError, match=r'tank\.theta'):
         load_config(None, SHORT + ['tank.theta=-1'])

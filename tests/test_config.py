@@ -6,18 +6,18 @@ from pathlib import Path
 
 import pytest
 
-from mlmpc_core.config import ConfigError, load_config, parse_override, theta_for_batch
+from mlmpc_core.config import ConfigError, load_config, parse_override
 
 REPO = Path(__file__).resolve().parents[1]
 
 
 def test_defaults_are_the_paper_settings():
     cfg = load_config()
-    assert cfg['mpc']['horizon'] == 30
-    assert cfg['mpc']['Q'] == cfg['mpc']['R'] == 1e6
-    assert (cfg['mpc']['u_min'], cfg['mpc']['u_max']) == (10.0, 50.0)
-    assert cfg['learner']['theta_hat0'] == 3.0
-    assert cfg['batches'] == 10
+    assert cfg.mpc.horizon == 30
+    assert cfg.mpc.Q == cfg.mpc.R == 1e6
+    assert (cfg.mpc.u_min, cfg.mpc.u_max) == (10.0, 50.0)
+    assert cfg.learner.theta_hat0 == 3.0
+    assert cfg.batches == 10
 
 
 def test_unknown_key_is_refused_and_named():
@@ -60,24 +60,24 @@ def test_override_parsing():
     with pytest.raises(ConfigError):
         parse_override('no_equals_sign')
     cfg = load_config(None, ['mpc.horizon=12', 'learner.m2.lambda=50', 'batches=3'])
-    assert cfg['mpc']['horizon'] == 12 and cfg['batches'] == 3
-    assert cfg['learner']['m2']['lambda'] == 50
+    assert cfg.mpc.horizon == 12 and cfg.batches == 3
+    assert cfg.learner.m2.lambda_ == 50
 
 
 def test_theta_schedule_mapping():
     cfg = load_config()
-    assert [theta_for_batch(cfg, b) for b in (1, 6, 7, 10)] == [0.09, 0.09, 0.05, 0.05]
+    assert [cfg.theta_for_batch(b) for b in (1, 6, 7, 10)] == [0.09, 0.09, 0.05, 0.05]
     # string keys (JSON / YAML quoting) become batch numbers; the last entry at or before wins
     cfg = load_config(None, ["reactor.theta_schedule={'1': 0.1, '3': 0.2, 5: 0.3}"])
-    assert cfg['reactor']['theta_schedule'] == {1: 0.1, 3: 0.2, 5: 0.3}
-    assert [theta_for_batch(cfg, b) for b in range(1, 7)] == [0.1, 0.1, 0.2, 0.2, 0.3, 0.3]
+    assert cfg.reactor.theta_schedule == {1: 0.1, 3: 0.2, 5: 0.3}
+    assert [cfg.theta_for_batch(b) for b in range(1, 7)] == [0.1, 0.1, 0.2, 0.2, 0.3, 0.3]
 
 
 def test_config_files_load():
     for f in sorted((REPO / 'config').glob('reactor_*.yaml')):
         cfg = load_config(f)
         method = f.stem.split('_', 1)[1]
-        assert cfg['learner']['method'] == ('m1' if method == 'default' else method), f
+        assert cfg.learner.method == ('m1' if method == 'default' else method), f
 
 
 def test_script_exits_2_naming_the_key(tmp_path):
@@ -96,9 +96,9 @@ def test_yaml_floats_need_no_dot_or_exponent_sign(tmp_path):
     with pytest.raises(ConfigError, match="learner.method.*'1e6'"):  # quoted: a string
         load_config(f)
     f.write_text('mpc:\n  Q: 1.0e6\n  R: 1e6\n  P: 2.5E+5\n  inaccurate_tol: 1.e-4\n')
-    m = load_config(f)['mpc']
-    assert (m['Q'], m['R'], m['P'], m['inaccurate_tol']) == (1e6, 1e6, 2.5e5, 1e-4)
-    assert all(type(m[k]) is float for k in ('Q', 'R', 'P', 'inaccurate_tol'))
+    m = load_config(f).mpc
+    assert (m.Q, m.R, m.P, m.inaccurate_tol) == (1e6, 1e6, 2.5e5, 1e-4)
+    assert all(type(getattr(m, k)) is float for k in ('Q', 'R', 'P', 'inaccurate_tol'))
     assert parse_override('mpc.Q=1.0e6') == {'mpc': {'Q': 1e6}}
     assert parse_override('x=1_000') == {'x': 1000} and parse_override('x=e6') == {'x': 'e6'}
 
@@ -118,24 +118,23 @@ def test_a_case_studys_keys_in_the_plant_section_are_refused_naming_the_new_key(
     from mlmpc_core.warm_start import WarmStartError, source_config
     with pytest.raises(WarmStartError, match=r'reactor\.noise_std'):
         source_config(old, load_config())
-    assert set(load_config()['plant']) == {'kind', 'dt', 'batch_minutes'}
+    assert set(load_config().plant.to_dict()) == {'kind', 'dt', 'batch_minutes'}
 
 
 def test_a_case_study_gives_its_own_generic_defaults():
     cm = load_config(None, ['plant.kind=cott_macchietto'])
-    assert (cm['plant']['dt'], cm['plant']['batch_minutes']) == (0.5, 120.0)
-    assert cm['mpc']['R'] == 1e4 and cm['mpc']['u_max'] == 120.0
-    assert cm['reference']['points'] == [[0.0, 20.0], [30.0, 90.0], [120.0, 90.0]]
-    assert cm['nmpc']['substeps'] == 1 and cm['nmpc']['tol'] == 1e-3  # tol: the generic one
+    assert (cm.plant.dt, cm.plant.batch_minutes) == (0.5, 120.0)
+    assert cm.mpc.R == 1e4 and cm.mpc.u_max == 120.0
+    assert cm.reference.points == ((0.0, 20.0), (30.0, 90.0), (120.0, 90.0))
+    assert cm.nmpc.substeps == 1 and cm.nmpc.tol == 1e-3
     rbd = load_config(None, ['plant.kind=rbd'])
-    assert (rbd['plant']['dt'], rbd['mpc']['u_min'], rbd['learner']['theta_hat0']) == \
-        (2.0, -50.0, 0.05)
+    assert (rbd.plant.dt, rbd.mpc.u_min, rbd.learner.theta_hat0) == (2.0, -50.0, 0.05)
     # a file for one case, switched to another: what the file set stays, keys it left at
     # their default take the new case's
     swapped = load_config(REPO / 'config' / 'reactor_m2.yaml',
                           ['mpc.R=7.0', 'plant.kind=cott_macchietto', 'learner.method=m2'])
-    assert swapped['mpc']['R'] == 7.0 and swapped['plant']['dt'] == 0.5
-    assert swapped['mpc']['u_max'] == 120.0 and 'reactor' not in swapped
+    assert swapped.mpc.R == 7.0 and swapped.plant.dt == 0.5
+    assert swapped.mpc.u_max == 120.0 and 'reactor' not in swapped.to_dict()
 
 
 def test_a_case_study_may_give_defaults_only_for_generic_keys():

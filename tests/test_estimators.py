@@ -12,7 +12,7 @@ from scipy import optimize, signal
 from mlmpc_core import config
 from mlmpc_core.controllers.ilc import IlcFeedforward
 from mlmpc_core.data import BatchData, LpvModel
-from mlmpc_core.estimators import ESTIMATORS, make_estimator
+from mlmpc_core.methods import METHODS, make_learner
 from mlmpc_core.estimators.m2 import Method2
 from mlmpc_core.estimators.m3 import prediction_error, theta_direction
 from mlmpc_core.estimators.projection import f_bound, proj
@@ -24,15 +24,13 @@ THETA = 0.09
 def cfg_for(method='m1', minutes=80.0, **learner):
     cfg = config.load_config(None, [f'learner.method={method}',
                                     f'plant.batch_minutes={minutes}'])
-    for key, value in learner.items():
-        section, name = key.split('__')
-        cfg['learner'][section][name] = value
-    return cfg
+    return config.override(cfg, {'learner.' + key.replace('__', '.'): value
+                                 for key, value in learner.items()})
 
 
 def heat(T, CA, p):
     """Eq. 17 written out independently of the package."""
-    return -p['dHV_MCp'] * p['k0'] * np.exp(-p['E_R'] / (np.asarray(T) + 273.15)) \
+    return -p.dHV_MCp * p.k0 * np.exp(-p.E_R / (np.asarray(T) + 273.15)) \
         * np.asarray(CA) ** 2
 
 
@@ -44,7 +42,7 @@ def input_profile(K, dt):
 
 def lpv_batch(cfg, batch=1, theta=THETA, d=None, u=None, noise=0.0, seed=0):
     """Batch of the exact ZOH LPV model; x[:, 1] is a decaying concentration."""
-    K, dt = config.n_samples(cfg), cfg['plant']['dt']
+    K, dt = cfg.n_samples, cfg.plant.dt
     u = input_profile(K, dt) if u is None else u
     t = np.arange(K + 1) * dt
     if d is None:
@@ -95,8 +93,8 @@ def test_m1_d_hat_is_reaction_heat_of_measured_states(interval):
     data = lpv_batch(cfg, batch=7)
     data.x[:, 0] = 20 + 15 * rng.random(data.x.shape[0])
     data.x[:, 1] = 0.9 * rng.random(data.x.shape[0])
-    model = make_estimator(cfg).update(data, LpvModel(7, np.full(40, 3.0), np.zeros(40)))
-    f = heat(data.x[:, 0], data.x[:, 1], cfg['reactor'])
+    model = make_learner(cfg).update(data, LpvModel(7, np.full(40, 3.0), np.zeros(40)))
+    f = heat(data.x[:, 0], data.x[:, 1], cfg.reactor)
     expected = 0.5 * (f[:-1] + f[1:]) if interval == 'mean' else f[:-1]
     np.testing.assert_allclose(model.d_hat, expected, rtol=1e-13, atol=0)
     assert model.batch == 8 and model.theta_known
@@ -109,7 +107,7 @@ def test_m1_ls_recovers_theta_on_exact_lpv_data(prefilter, rel):
     # theta_hat0 = 3); with it, only the filter's edge transients remain
     cfg = cfg_for('m1_ls', minutes=40.0, m1__d_interval='point',
                   m1_ls__prefilter_cutoff=prefilter)
-    K, dt = config.n_samples(cfg), cfg['plant']['dt']
+    K, dt = cfg.n_samples, cfg.plant.dt
     t = np.arange(K + 1) * dt
     CA = 0.9 * np.exp(-t / 5.0)
     u = input_profile(K, dt)
@@ -117,41 +115,38 @@ def test_m1_ls_recovers_theta_on_exact_lpv_data(prefilter, rel):
     y[0] = 20.0
     a = math.exp(-THETA * dt)
     for k in range(K):  # d_k = f(T_k, CA_k), held over the interval (ZOH)
-        d = heat(y[k], CA[k], cfg['reactor'])
+        d = heat(y[k], CA[k], cfg.reactor)
         y[k + 1] = a * y[k] + (1 - a) * u[k] + (1 - a) / THETA * d
     data = BatchData(1, dt, t, y.reshape(-1, 1), np.column_stack([y, CA]), u.reshape(-1, 1),
                      np.full((K + 1, 1), 25.0))
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.update(data, est.initial_model())
     assert model.theta_hat == pytest.approx(np.full(K, THETA), rel=rel)
     assert not model.theta_known
 
 
 def test_m1_ls_recovers_theta_on_noise_free_reactor():
-    cfg = cfg_for('m1_ls', minutes=40.0)
-    cfg['reactor']['noise_std'] = 0.0
-    cfg['reactor']['ca_noise_std'] = 0.0
+    cfg = config.override(cfg_for('m1_ls', minutes=40.0),
+                          {'reactor.noise_std': 0.0, 'reactor.ca_noise_std': 0.0})
     data, truth = plant_batch(cfg, feedback=1.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     assert est.update(data, est.initial_model()).theta_hat[0] == \
         pytest.approx(truth['theta'], rel=0.01)
     # the interval mean of the reaction heat is what the ZOH step needs: without the
     # prefilter (whose edge effects would mask it) it beats the left-point value by far
     errs = {}
     for interval in ('mean', 'point'):
-        c = copy.deepcopy(cfg)
-        c['learner']['m1']['d_interval'] = interval
-        c['learner']['m1_ls']['prefilter_cutoff'] = 1.0
-        est = make_estimator(c)
+        c = config.override(cfg, {'learner.m1.d_interval': interval,
+                                  'learner.m1_ls.prefilter_cutoff': 1.0})
+        est = make_learner(c)
         errs[interval] = abs(est.update(data, est.initial_model()).theta_hat[0] - truth['theta'])
     assert errs['mean'] < 0.1 * errs['point'] and errs['mean'] < 1e-4 * truth['theta']
 
 
 def test_m1_ls_is_close_on_noisy_reactor(noisy_plant_data):
     cfg, (data, truth) = noisy_plant_data
-    cfg = copy.deepcopy(cfg)
-    cfg['learner']['method'] = 'm1_ls'
-    est = make_estimator(cfg)
+    cfg = config.override(cfg, {'learner.method': 'm1_ls'})
+    est = make_learner(cfg)
     model = est.update(data, est.initial_model())
     assert model.theta_hat[0] == pytest.approx(truth['theta'], rel=0.1)
 
@@ -246,14 +241,14 @@ def test_m2_fused_qp_satisfies_optimality():
 def test_m2_noise_free_lpv_recovers_theta():
     cfg = cfg_for('m2', minutes=40.0)
     data = lpv_batch(cfg)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.update(data, est.initial_model())
     assert model.theta_hat[0] == pytest.approx(THETA, rel=0.02)
 
 
 def test_m2_default_lambda_on_noisy_closed_loop_reactor(noisy_plant_data):
     cfg, (data, truth) = noisy_plant_data
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.update(data, est.initial_model())
     assert model.theta_hat[0] == pytest.approx(truth['theta'], rel=0.1)
     d_true = truth['d']
@@ -263,9 +258,9 @@ def test_m2_default_lambda_on_noisy_closed_loop_reactor(noisy_plant_data):
 
 def test_m2_theta_is_bounded():
     cfg = cfg_for('m2', minutes=8.0)
-    cfg['learner']['theta_max'] = 0.05  # below the true 0.09
-    cfg['learner']['theta_hat0'] = 0.05
-    est = make_estimator(cfg)
+    cfg = config.override(cfg, {'learner.theta_max': 0.05,  # below the true 0.09
+                                'learner.theta_hat0': 0.05})
+    est = make_learner(cfg)
     model = est.update(lpv_batch(cfg), est.initial_model())
     assert model.theta_hat[0] <= 0.05 + 1e-9
 
@@ -320,7 +315,7 @@ def test_proj_keeps_theta_bounded_under_any_y():
     assert theta.max() > 4.7 and theta.min() < 0.3  # it was pushed to both bounds
     # the Method 3 update clips the discrete step: exactly inside, whatever the error
     cfg = cfg_for('m3', minutes=8.0, m3__gamma_theta=1e6)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.update(lpv_batch(cfg, noise=1.0), est.initial_model())
     assert np.all(model.theta_hat >= 0.0) and np.all(model.theta_hat <= 5.0)
 
@@ -351,7 +346,7 @@ def test_m3_theta_direction_is_minus_gradient_of_prediction_error():
 
 def test_m3_prediction_error_falls_batch_to_batch_on_fixed_plant():
     cfg = cfg_for('m3', minutes=40.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.initial_model()
     norms = []
     for batch in range(1, 7):
@@ -367,7 +362,7 @@ def test_m3_prediction_error_falls_batch_to_batch_on_fixed_plant():
 
 def test_m3_d_update_contracts_error_by_one_minus_lambda():
     cfg = cfg_for('m3', minutes=8.0, m3__gamma_theta=0.0, m3__smooth_cutoff=1.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     data = lpv_batch(cfg, noise=0.1)
     model = est.initial_model()
     e0, _ = prediction_error(data.y[:, 0], data.u[:, 0], model.theta_hat, model.d_hat, data.dt)
@@ -379,7 +374,7 @@ def test_m3_d_update_contracts_error_by_one_minus_lambda():
 # ---------------------------------------------------------------- IL-MPC
 def test_ilmpc_keeps_theta_and_cancels_one_step_residual():
     cfg = cfg_for('ilmpc', minutes=8.0, ilmpc__smooth_cutoff=1.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     data = lpv_batch(cfg, noise=0.1)
     model = est.update(data, est.initial_model())
     np.testing.assert_array_equal(model.theta_hat, np.full(40, 3.0))
@@ -391,7 +386,7 @@ def test_ilmpc_keeps_theta_and_cancels_one_step_residual():
 
 def test_ilmpc_one_step_error_falls_on_fixed_plant():
     cfg = cfg_for('ilmpc', minutes=40.0, ilmpc__lambda_d=0.5)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     model = est.initial_model()
     res = []
     for batch in range(1, 5):
@@ -405,8 +400,8 @@ def test_ilmpc_one_step_error_falls_on_fixed_plant():
 # ---------------------------------------------------------------- ILC
 def test_ilc_q_filter_is_zero_phase():
     cfg = cfg_for('ilc')
-    est = make_estimator(cfg)
-    K = config.n_samples(cfg)
+    est = make_learner(cfg)
+    K = cfg.n_samples
     k = np.arange(K)
     # a sine well inside the pass band comes out with no shift (a causal filter would lag)
     s = np.sin(2 * np.pi * k / 80.0)
@@ -425,7 +420,7 @@ def test_ilc_q_filter_is_zero_phase():
 
 def test_ilc_update_is_arimoto_with_q_filter():
     cfg = cfg_for('ilc', minutes=8.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     data = lpv_batch(cfg, noise=0.1)
     data.reference[:, 0] = np.linspace(20, 45, 41)
     m1 = est.initial_model()
@@ -461,10 +456,10 @@ def test_ilc_feedforward_controller():
 
 
 # ---------------------------------------------------------------- all estimators
-@pytest.mark.parametrize('method', sorted(ESTIMATORS))
+@pytest.mark.parametrize('method', sorted(METHODS))
 def test_every_estimator_is_pure_and_returns_next_batch_model(method):
     cfg = cfg_for(method, minutes=8.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     m0 = est.initial_model()
     assert m0.batch == 1 and m0.theta_hat.shape == (40,) and m0.d_hat.shape == (40,)
     np.testing.assert_array_equal(m0.theta_hat, 3.0)
@@ -472,7 +467,7 @@ def test_every_estimator_is_pure_and_returns_next_batch_model(method):
     data = lpv_batch(cfg, noise=0.1)
     before = copy.deepcopy((data, m0))
     a = est.update(data, m0)
-    b = make_estimator(copy.deepcopy(cfg)).update(copy.deepcopy(before[0]),
+    b = make_learner(copy.deepcopy(cfg)).update(copy.deepcopy(before[0]),
                                                   copy.deepcopy(before[1]))
     assert a.batch == 2
     np.testing.assert_array_equal(a.theta_hat, b.theta_hat)
@@ -504,12 +499,12 @@ def _broken(data, what):
     return d
 
 
-@pytest.mark.parametrize('method', sorted(ESTIMATORS))
+@pytest.mark.parametrize('method', sorted(METHODS))
 @pytest.mark.parametrize('what', ['nan_y', 'inf_u', 'nan_x', 'short_u', 'flat_y', 'dt',
                                   'model_len', 'model_nan', 'no_ca'])
 def test_every_estimator_rejects_bad_input(method, what):
     cfg = cfg_for(method, minutes=8.0)
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     data = lpv_batch(cfg)
     model = est.initial_model()
     if what == 'no_ca' and method not in ('m1', 'm1_ls'):
@@ -525,8 +520,7 @@ def test_every_estimator_rejects_bad_input(method, what):
         est.update(data, model)
 
 
-def test_make_estimator_rejects_unknown_method():
+def test_an_unknown_method_is_refused():
     cfg = cfg_for('m1', minutes=8.0)
-    cfg['learner']['method'] = 'm4'
-    with pytest.raises(ValueError):
-        make_estimator(cfg)
+    with pytest.raises(config.ConfigError, match="learner.method.*'m4'"):
+        config.override(cfg, {'learner.method': 'm4'})

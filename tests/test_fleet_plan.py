@@ -28,11 +28,11 @@ def test_units_are_drawn_from_the_fleet_seed_and_differ():
     b = plan_fleet(None, SHORT, 4, seed=3)
     assert [u.overrides for u in a] == [u.overrides for u in b]  # the same fleet again
     assert [u.name for u in a] == ['unit_01', 'unit_02', 'unit_03', 'unit_04']
-    seeds = {u.cfg['seed'] for u in a}
-    schedules = {tuple(u.cfg['reactor']['theta_schedule'].items()) for u in a}
+    seeds = {u.cfg.seed for u in a}
+    schedules = {tuple(u.cfg.reactor.theta_schedule.items()) for u in a}
     assert len(seeds) == 4 and len(schedules) == 4
     for u in a:
-        (first, theta1), (fouled_from, fouled) = u.cfg['reactor']['theta_schedule'].items()
+        (first, theta1), (fouled_from, fouled) = u.cfg.reactor.theta_schedule.items()
         assert first == 1 and 4 <= fouled_from <= 8
         assert 0.9 * 0.09 - 1e-9 <= theta1 <= 1.1 * 0.09 + 1e-9
         assert 0.5 * theta1 - 1e-4 <= fouled <= 0.7 * theta1 + 1e-4
@@ -43,8 +43,8 @@ def test_units_are_drawn_from_the_fleet_seed_and_differ():
 def test_a_unit_given_by_name_gets_its_own_values_last():
     units = plan_fleet(None, SHORT, 2, seed=0, per_unit={'unit_02': {
         'seed': 11, 'reactor.theta_schedule': {1: 0.08, 5: 0.05}}})
-    assert units[1].cfg['seed'] == 11
-    assert units[1].cfg['reactor']['theta_schedule'] == {1: 0.08, 5: 0.05}
+    assert units[1].cfg.seed == 11
+    assert units[1].cfg.reactor.theta_schedule == {1: 0.08, 5: 0.05}
     undrawn = plan_fleet(None, SHORT, 2, draw=False)
     assert undrawn[0].cfg == undrawn[1].cfg and undrawn[0].overrides == {}
 

@@ -144,7 +144,7 @@ def test_fresh_folder_and_force(tmp_path):
     (out / 'data').mkdir()
     (out / 'data' / 'plant.csv').write_text('1,2')
     plan = rf.plan_run(out, _cfg('mpc.horizon=25'), force=True)
-    assert plan.mode == 'force' and plan.cfg['mpc']['horizon'] == 25
+    assert plan.mode == 'force' and plan.cfg.mpc.horizon == 25
     assert (out / 'summary.json').exists()  # deciding changed nothing
     campaign = rf.prepare(plan)
     # only what a campaign writes is gone; the new campaign's own files are there

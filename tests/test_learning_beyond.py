@@ -13,7 +13,7 @@ import pytest
 from mlmpc_core.adaptation import ThetaFilter
 from mlmpc_core.campaign import run_batch, run_offline
 from mlmpc_core.config import ConfigError, load_config
-from mlmpc_core.controllers import make_controller, make_learner
+from mlmpc_core.methods import make_controller, make_learner
 from mlmpc_core.lpv import simulate
 from mlmpc_core.plants import make_plant
 from mlmpc_core.reference import reference_trajectory
@@ -33,7 +33,7 @@ def errors(cfg_sets, out, *extra):
 
 def test_defaults_are_off_and_bad_values_are_refused_by_name():
     cfg = load_config(None, [])
-    assert cfg['learner']['warm_start'] is None and cfg['mpc']['online_adaptation'] is False
+    assert cfg.learner.warm_start is None and cfg.mpc.online_adaptation is False
     for override, name in (('mpc.online_adaptation=1', 'mpc.online_adaptation'),
                            ('mpc.adaptation.window=2.5', 'mpc.adaptation.window'),
                            ('mpc.adaptation.meas_std=0', 'mpc.adaptation.meas_std'),

@@ -325,7 +325,7 @@ def test_plant_deactivated_mid_batch_holds_and_the_batch_runs_again(tmp_path):
         assert aborted[0]['reason'].startswith('the plant was deactivated')
         cfg = load_config(None, [])
         [u_held] = aborted[0]['safe_input']  # 'hold': the input it applied last
-        assert cfg['mpc']['u_min'] <= u_held <= cfg['mpc']['u_max']
+        assert cfg.mpc.u_min <= u_held <= cfg.mpc.u_max
         time.sleep(1.0)  # the learner retries its start: refused while inactive
         assert plant.state() == 'inactive'
         assert plant.transition('activate')

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from mlmpc_core.config import default_config, validate
+from mlmpc_core.config import default_config, override
 from mlmpc_core.controllers.input_constraints import InputBounds, accept_status
 from mlmpc_core.controllers.mpc import MlMpc
 from mlmpc_core.data import LpvModel
@@ -16,17 +16,14 @@ TOL = 1e-9  # bounds are enforced exactly (the applied input is clipped into the
 
 
 def _cfg(batch_minutes=80.0, noise=0.1, **mpc):
-    cfg = default_config()
-    cfg['plant']['batch_minutes'] = batch_minutes
-    cfg['reactor']['noise_std'] = noise
-    cfg['reactor']['ca_noise_std'] = noise / 50
+    values = {'plant.batch_minutes': batch_minutes, 'reactor.noise_std': noise,
+              'reactor.ca_noise_std': noise / 50}
     for key, value in mpc.items():
         if key == 'osqp':
-            cfg['mpc']['osqp'].update(value)
+            values.update({f'mpc.osqp.{k}': v for k, v in value.items()})
         else:
-            cfg['mpc'][key] = value
-    validate(cfg)
-    return cfg
+            values[f'mpc.{key}'] = value
+    return override(default_config(), values)
 
 
 def _model(K, theta, d=0.0, batch=1):
@@ -49,12 +46,12 @@ def _run_batch(cfg, mpc, plant, model, batch):
 
 
 def _assert_bounds(cfg, u, u_prev_batch):
-    mc = cfg['mpc']
-    du = np.diff(np.concatenate([[mc['u_init']], u]))
-    assert np.all(u >= mc['u_min'] - TOL) and np.all(u <= mc['u_max'] + TOL)
-    assert np.all(du >= mc['du_min'] - TOL) and np.all(du <= mc['du_max'] + TOL)
+    mc = cfg.mpc
+    du = np.diff(np.concatenate([[mc.u_init], u]))
+    assert np.all(u >= mc.u_min - TOL) and np.all(u <= mc.u_max + TOL)
+    assert np.all(du >= mc.du_min - TOL) and np.all(du <= mc.du_max + TOL)
     Du = u - u_prev_batch
-    assert np.all(Du >= mc['Du_min'] - TOL) and np.all(Du <= mc['Du_max'] + TOL)
+    assert np.all(Du >= mc.Du_min - TOL) and np.all(Du <= mc.Du_max + TOL)
 
 
 def test_condensed_prediction_matches_step_by_step():
@@ -99,7 +96,7 @@ def test_osqp_solution_matches_slsqp(k):
     mpc.start_batch(_model(K, 0.09))
     m = plant.start_batch(1)
     for j in range(k + 1):
-        qp = mpc.qp_data(j, m.y[0], mpc.u_applied[j - 1] if j else cfg['mpc']['u_init'])
+        qp = mpc.qp_data(j, m.y[0], mpc.u_applied[j - 1] if j else cfg.mpc.u_init)
         res = mpc.compute(j, m.y)
         if j < k:
             m = plant.step(res.u)
@@ -167,7 +164,7 @@ def test_fallback_when_osqp_stops_early():
     assert 'maximum iterations' in results[0].status
     assert mpc.stats()['fallback_count'] == K
     _assert_bounds(cfg, us, u_prev)
-    np.testing.assert_allclose(us, cfg['mpc']['u_init'])  # u^0 = u_init is inside the box
+    np.testing.assert_allclose(us, cfg.mpc.u_init)  # u^0 = u_init is inside the box
 
 
 def test_nonfinite_measurement_holds_last_input():
@@ -233,7 +230,7 @@ def test_compute_hands_the_solver_the_dense_qp_exactly(case):
     sent_P = mpc._last_Px.copy()
     n_P_updates = 0
     for k in range(K):
-        u_last = mpc.u_applied[k - 1] if k else cfg['mpc']['u_init']
+        u_last = mpc.u_applied[k - 1] if k else cfg.mpc.u_init
         qp = mpc.qp_data(k, m.y[0], u_last)
         res = mpc.compute(k, m.y)
         q, lo, hi = mpc.last_qp

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from mlmpc_core.config import ConfigError, default_config, validate
+from mlmpc_core.config import ConfigError, default_config, override
 from mlmpc_core.controllers.mpc import MlMpc
 from mlmpc_core.data import LpvModel
 from mlmpc_core.plants import make_plant
@@ -10,13 +10,9 @@ pytest.importorskip('daqp')
 
 
 def _cfg(solver, **mpc):
-    cfg = default_config()
-    cfg['plant']['batch_minutes'] = 20.0
-    cfg['reactor']['noise_std'] = 0.0
-    cfg['reactor']['ca_noise_std'] = 0.0
-    cfg['mpc'].update(mpc, solver=solver)
-    validate(cfg)
-    return cfg
+    return override(default_config(), {
+        'plant.batch_minutes': 20.0, 'reactor.noise_std': 0.0, 'reactor.ca_noise_std': 0.0,
+        'mpc.solver': solver, **{f'mpc.{k}': v for k, v in mpc.items()}})
 
 
 def _objective(qp, z):
@@ -46,7 +42,7 @@ def test_daqp_solves_the_qps_osqp_solves(bounds):
         if k:
             daqp_mpc.align(k, osqp_mpc.u_applied[k - 1])
         qp = osqp_mpc.qp_data(k, m.y[0], osqp_mpc.u_applied[k - 1] if k else
-                              c_osqp['mpc']['u_init'])
+                              c_osqp.mpc.u_init)
         r_osqp = osqp_mpc.compute(k, m.y)
         r_daqp = daqp_mpc.compute(k, m.y)
         assert r_daqp.status == 'solved' and not r_daqp.fallback
@@ -70,7 +66,6 @@ def test_daqp_solves_the_qps_osqp_solves(bounds):
 
 def test_solver_key_is_validated():
     cfg = default_config()
-    assert cfg['mpc']['solver'] == 'osqp'  # the design's solver stays the default
-    cfg['mpc']['solver'] = 'qpoases'
+    assert cfg.mpc.solver == 'osqp'  # the design's solver stays the default
     with pytest.raises(ConfigError, match='mpc.solver'):
-        validate(cfg)
+        override(cfg, {'mpc.solver': 'qpoases'})

@@ -9,7 +9,7 @@ import pytest
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError, load_config
 from mlmpc_core.data import LpvModel
-from mlmpc_core.estimators import make_estimator
+from mlmpc_core.methods import make_learner
 from mlmpc_core.cases.rbd.method1 import Method1Rbd, nominal_alpha
 from mlmpc_core.controllers.mpc import MlMpc
 from mlmpc_core.plants import make_plant
@@ -22,8 +22,8 @@ PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 
 def test_config_rbd_and_reactor_defaults_untouched():
     cfg = load_config(CFG)
-    assert cfg['plant']['kind'] == 'rbd' and cfg['batches'] == 15
-    assert sorted(cfg['rbd']['ic_schedule']) == [11, 14]
+    assert cfg.plant.kind == 'rbd' and cfg.batches == 15
+    assert sorted(cfg.rbd.ic_schedule) == [11, 14]
     assert initial_conditions(cfg, 10) == {'n_acid0': 20.0, 'n_glycol0': 20.0,
                                            'n_water0': 0.0, 'T0': 373.0}
     assert initial_conditions(cfg, 11)['n_water0'] == 1.0
@@ -32,7 +32,7 @@ def test_config_rbd_and_reactor_defaults_untouched():
     ic14 = initial_conditions(cfg, 14)
     assert ic14 == {'n_acid0': 19.0, 'n_glycol0': 19.0, 'n_water0': 0.0, 'T0': 373.0}
     reactor = load_config(REPO / 'config' / 'reactor_m1.yaml')
-    assert reactor['plant']['kind'] == 'reactor' and reactor['plant']['dt'] == 0.2
+    assert reactor.plant.kind == 'reactor' and reactor.plant.dt == 0.2
     with pytest.raises(ConfigError, match='ic_schedule'):
         load_config(CFG, ['rbd.ic_schedule={3: {T_zero: 380}}'])
     with pytest.raises(ConfigError, match='plant.kind'):
@@ -77,7 +77,7 @@ def test_method1_rbd_recovers_plant_terms(one_batch):
     from mlmpc_core.reference import reference_trajectory
     data = batch_data(1, plant.dt, ms, [np.array([0.0])] * plant.n_samples,
                       reference_trajectory(cfg))
-    est = make_estimator(cfg)
+    est = make_learner(cfg)
     assert isinstance(est, Method1Rbd)
     m1 = est.initial_model()
     assert np.allclose(m1.b_hat, nominal_alpha(cfg)) and np.allclose(m1.theta_hat, 0.05)
@@ -105,8 +105,8 @@ def test_short_campaign_outputs(tmp_path):
         assert z['y'].shape == (61, 1) and z['u'].shape == (60, 1) and z['x'].shape[1] == 17
         for key in ('b_hat', 'true_alpha', 'true_theta_traj', 'true_water', 'd'):
             assert z[key].shape[0] >= 60, key
-        assert np.all(z['u'] >= cfg['mpc']['u_min'] - 1e-9)
-        assert np.all(z['u'] <= cfg['mpc']['u_max'] + 1e-9)
+        assert np.all(z['u'] >= cfg.mpc.u_min - 1e-9)
+        assert np.all(z['u'] <= cfg.mpc.u_max + 1e-9)
     for name in ('error_norm.png', 'rbd_tracking.png', 'rbd_inputs.png', 'rbd_water.png',
                  'rbd_model.png'):
         assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC, name

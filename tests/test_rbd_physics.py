@@ -129,7 +129,7 @@ def test_temperature_follows_bubble_point_while_water_leaves(batch):
 
 def _state_below_boiling():
     c = cfg()
-    col = RbdColumn(c['rbd'])
+    col = RbdColumn(c.rbd)
     Y = col.initial_state(20.0, 20.0, 400.0, 0.1, 1e-4)
     return col, Y
 

@@ -2,17 +2,14 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from mlmpc_core.config import default_config, validate
+from mlmpc_core.config import default_config, override
 from mlmpc_core.plants import make_plant
 from mlmpc_core.cases.reactor.plant import reaction_heat, reactor_jacobian, reactor_rhs
 
 
 def _cfg(batch_minutes=80.0, **reactor):
-    cfg = default_config()
-    cfg['plant']['batch_minutes'] = batch_minutes
-    cfg['reactor'].update(reactor)
-    validate(cfg)
-    return cfg
+    return override(default_config(), {'plant.batch_minutes': batch_minutes,
+                                       **{f'reactor.{k}': v for k, v in reactor.items()}})
 
 
 def _tj(k):
@@ -27,14 +24,14 @@ def test_integration_matches_independent_explicit_solver():
         plant.step(_tj(k))
     x = plant.truth(1)['x']
     # reference: DOP853 over the whole batch piecewise, very tight, no Jacobian
-    p = cfg['reactor']
-    xr = np.array([p['T0'], p['CA0']])
+    p = cfg.reactor
+    xr = np.array([p.T0, p.CA0])
     for k in range(plant.n_samples):
         sol = solve_ivp(lambda t, s: reactor_rhs(t, s, _tj(k), 0.09, p), (0, plant.dt), xr,
                         method='DOP853', rtol=1e-13, atol=1e-14)
         xr = sol.y[:, -1]
         np.testing.assert_allclose(x[k + 1], xr, rtol=0, atol=1e-7)
-    assert x[-1, 1] < 0.5 * p['CA0']  # the reaction did run
+    assert x[-1, 1] < 0.5 * p.CA0  # the reaction did run
 
 
 def test_no_reaction_exact_exponential_approach():
@@ -49,7 +46,7 @@ def test_no_reaction_exact_exponential_approach():
 
 
 def test_jacobian_matches_finite_differences():
-    p = default_config()['reactor']
+    p = default_config().reactor
     for x in ([20.0, 0.9], [35.0, 0.3], [28.0, 0.05]):
         x = np.array(x)
         J = reactor_jacobian(0.0, x, 25.0, 0.09, p)
@@ -63,7 +60,7 @@ def test_jacobian_matches_finite_differences():
 
 
 def test_reaction_heat_vectorised_and_consistent_with_rhs():
-    p = default_config()['reactor']
+    p = default_config().reactor
     T = np.array([20.0, 30.0, 35.0])
     CA = np.array([0.9, 0.5, 0.1])
     d = reaction_heat(T, CA, p)

@@ -22,7 +22,7 @@ from rclpy.node import Node  # noqa: E402
 
 from mlmpc_core.campaign import run_offline  # noqa: E402
 from mlmpc_core.config import load_config  # noqa: E402
-from mlmpc_core.controllers import make_learner  # noqa: E402
+from mlmpc_core.methods import make_learner  # noqa: E402
 from mlmpc_core.summary import load_campaign  # noqa: E402
 from support.faults import pid_alive  # noqa: E402
 
@@ -113,7 +113,7 @@ def test_learner_estimate_from_file_equals_in_memory(m1_campaign):
     meas = [Measurement(batch=m.batch, k=m.sample, t=m.t, y=np.array(m.y), x=np.array(m.x))
             for m in b1['/plant/measurement']]
     inputs = [np.array(m.u) for m in b1['/mpc/control_input']]
-    data = batch_data(1, cfg['plant']['dt'], meas, inputs, reference_trajectory(cfg))
+    data = batch_data(1, cfg.plant.dt, meas, inputs, reference_trajectory(cfg))
     learner = make_learner(cfg)
     model1 = learner.initial_model()
     pushed1 = b1['/learner/model'][0]
@@ -257,7 +257,7 @@ def test_bad_model_updates_are_rejected_and_old_model_runs(graph_without_learner
     detail = json.loads(status.detail_json)
     # the batch ran on the initial model: none of the rejected updates reached it
     assert detail['model_batch'] == 1
-    assert detail['theta_hat_mean'] == cfg['learner']['theta_hat0']
+    assert detail['theta_hat_mean'] == cfg.learner.theta_hat0
     assert detail['rejected_updates'] == 4
 
 

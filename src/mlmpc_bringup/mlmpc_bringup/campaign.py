@@ -122,7 +122,7 @@ class GraphUnit:
     progress(batch, n_batches, entry) is called as each of its batches is learned;
     node_params: this unit's own node parameters, over the graph's."""
     name: str
-    cfg: dict
+    cfg: object  # its Settings
     out_dir: Path
     campaign: Campaign
     resume: bool = False
@@ -142,7 +142,7 @@ class _UnitFollower:
         self.unit = unit
         self.auth = CampaignAuth.from_files(unit.campaign.campaign_id,
                                             str(unit.campaign.key_file))
-        self.n_batches = int(unit.cfg['batches'])
+        self.n_batches = int(unit.cfg.batches)
         self.done: dict = {}
         self.current = {'batch': 0, 'attempt': 0}
         self.warned: set = set()
@@ -196,12 +196,12 @@ class _UnitFollower:
         write_json(self.restarts_file, self.restarts)
 
 
-def run_ros(cfg: dict, out_dir, *, node_params: dict | None = None, progress=None,
+def run_ros(cfg, out_dir, *, node_params: dict | None = None, progress=None,
             timeout_s: float | None = None, campaign: Campaign | None = None,
             resume: bool = False, respawn: bool = True, max_restarts: int = 3,
             backoff_s=BACKOFF_S, notify=None, hmi_port: int | None = None,
             deployment=None) -> dict:
-    """Run cfg['batches'] batches through the graph; returns the campaign (load_campaign).
+    """Run cfg.batches batches through the graph; returns the campaign (load_campaign).
 
     node_params: {'plant': {'timing_mode': 'realtime', ...}, ...} extra node parameters.
     progress(batch, n_batches, entry) is called as each batch is learned.
@@ -247,7 +247,7 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
     2 min plus 1 min per batch, times half the units (lockstep units share the cores)."""
     notify = notify or (lambda line: print(line, flush=True))
     if timeout_s is None:
-        timeout_s = 120.0 + 60.0 * max(int(u.cfg['batches']) for u in units) \
+        timeout_s = 120.0 + 60.0 * max(int(u.cfg.batches) for u in units) \
             * max(1.0, len(units) / 2)
     logs = Path(logs)
     by_name = {u.name: u for u in units}

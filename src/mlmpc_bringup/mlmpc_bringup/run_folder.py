@@ -111,7 +111,7 @@ class RunPlan:
     """What a run does with its folder; deciding it changes nothing on disk."""
     out_dir: Path
     mode: str            # 'fresh' | 'force' | 'resume' | 'complete'
-    cfg: dict
+    cfg: object  # its Settings
     done: tuple = ()     # batches already in the summary (resume)
 
     @property
@@ -157,7 +157,7 @@ def plan_run(out_dir, given_cfg: dict | None, *, resume: bool = False,
                 + '\nresume with the same config (or none: the folder\'s is used), '
                   'or use --force to start afresh')
     done = tuple(finished_batches(out))
-    complete = set(range(1, int(folder_cfg['batches']) + 1)) <= set(done)
+    complete = set(range(1, int(folder_cfg.batches) + 1)) <= set(done)
     return RunPlan(out, 'complete' if complete else 'resume', folder_cfg, done)
 
 
@@ -259,8 +259,8 @@ def _prepare(plan: RunPlan, key_file=None) -> Campaign:
     return campaign
 
 
-def write_config(cfg: dict, out_dir) -> Path:
+def write_config(cfg, out_dir) -> Path:
     """The resolved config every node reads, so all three agree (and the run is documented)."""
     path = Path(out_dir) / CONFIG
-    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    path.write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     return path

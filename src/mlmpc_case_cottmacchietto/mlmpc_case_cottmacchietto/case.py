@@ -24,30 +24,30 @@ MODEL_CARD = Path(__file__).resolve().parents[1] / 'docs' / 'MODEL_CARD.md'
 class CottMacchiettoCase(CaseStudy):
     name = 'cott_macchietto'
     section = settings.SECTION
-    defaults = settings.DEFAULTS
-    free_mappings = settings.FREE_MAPPINGS
     generic_defaults = settings.GENERIC_DEFAULTS
+    settings = settings.CottMacchiettoSettings
     methods = ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc')
     input_gain = False
     model_card = str(MODEL_CARD)
     labels = ('T [degC]', 'Tj [degC]')
     plant_class = CottMacchiettoPlant
 
-    def validate(self, cfg: dict) -> None:
-        settings.validate(cfg)
+    def tracking_batches(self, batches: list[int]) -> list[int]:
+        """Around the fouling at batch 7: 1, 2, 6, 7, 8 and the last."""
+        return sorted({b for b in (1, 2, 6, 7, 8, max(batches)) if b in batches})
 
-    def constitutive_disturbance(self, cfg: dict, x: np.ndarray) -> np.ndarray:
+    def constitutive_disturbance(self, cfg, x: np.ndarray) -> np.ndarray:
         """d = Qr / MCp at the measured [T, MA, MB, MC, MD], (K+1,)."""
         x = np.asarray(x, dtype=float)
         return M.d_of(x[:, 0], np.clip(x[:, 1:5], 0.0, None), settings.params(cfg))
 
-    def theta_for_batch(self, cfg: dict, batch: int) -> float:
+    def theta_for_batch(self, cfg, batch: int) -> float:
         """theta = UA / MCp of the charge in `batch` (it changes inside the batch)."""
         p = settings.params(cfg)
         charge = np.array([p['MA0'], p['MB0'], p['MC0'], p['MD0']])
         return float(M.theta_of(charge, settings.ua_for_batch(cfg, batch), p))
 
-    def exact_model(self, cfg: dict, batch: int):
+    def exact_model(self, cfg, batch: int):
         """model.rhs with the batch's UA, x = [T, MA, MB, MC, MD]; holdups >= 0."""
         from mlmpc_core.controllers.nmpc import ExactModel
         p, UA = settings.params(cfg), settings.ua_for_batch(cfg, batch)
@@ -59,7 +59,7 @@ class CottMacchiettoCase(CaseStudy):
                           x0=(p['T0'], p['MA0'], p['MB0'], p['MC0'], p['MD0']),
                           x_floor=(-np.inf, 0.0, 0.0, 0.0, 0.0))
 
-    def estimator(self, cfg: dict, method: str):
+    def estimator(self, cfg, method: str):
         if method == 'm1':
             from .estimators import Method1CottMacchietto
             return Method1CottMacchietto(cfg)

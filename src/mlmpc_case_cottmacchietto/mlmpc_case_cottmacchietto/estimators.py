@@ -20,16 +20,16 @@ from mlmpc_core.data import BatchData, LpvModel
 from mlmpc_core.estimators import Estimator
 
 from . import model as M
-from .settings import SECTION, params, ua_for_batch
+from .settings import params, ua_for_batch
 
 
 class Method1CottMacchietto(Estimator):
     method = 'm1'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
         self.p = params(cfg)
-        self.interval = cfg[SECTION]['m1_interval']
+        self.interval = cfg.case.m1_interval
 
     def _per_interval(self, f: np.ndarray) -> np.ndarray:
         if self.interval == 'mean':

@@ -11,13 +11,12 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from mlmpc_core.config import n_samples
 from mlmpc_core.data import Measurement
 from mlmpc_core.plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
 
 from . import model as M
-from .settings import SECTION, params, ua_for_batch
+from .settings import params, ua_for_batch
 
 
 class CottMacchiettoPlant:
@@ -26,15 +25,15 @@ class CottMacchiettoPlant:
     nx, ny, nu = 5, 1, 1
     SCENARIO_KEYS = ('T0', 'MA0', 'MB0', 'UA')
 
-    def __init__(self, cfg: dict, method: str | None = None):
+    def __init__(self, cfg, method: str | None = None):
         self.cfg = cfg
-        self.s = cfg[SECTION]
+        self.s = cfg.case
         self.p = params(cfg)
-        self.n_samples = n_samples(cfg)
-        self.dt = float(cfg['plant']['dt'])
-        self.seed = int(cfg['seed'])
-        self.method = method or self.s['ode_method']
-        self.noise = np.array([self.s['T_noise_std']] + [self.s['M_noise_std']] * 4)
+        self.n_samples = cfg.n_samples
+        self.dt = float(cfg.plant.dt)
+        self.seed = int(cfg.seed)
+        self.method = method or self.s.ode_method
+        self.noise = np.array([self.s.T_noise_std] + [self.s.M_noise_std] * 4)
         self.batch = None
         self.k = 0
         self.theta = float('nan')
@@ -72,7 +71,7 @@ class CottMacchiettoPlant:
         tj = one_finite_input(u, 'jacket temperature')
         sol = solve_ivp(M.rhs, (0.0, self.dt), self._x[self.k], method=self.method,
                         jac=M.jacobian, args=(tj, self.UA, self.p),
-                        rtol=self.s['rtol'], atol=self.s['atol'])
+                        rtol=self.s.rtol, atol=self.s.atol)
         if not sol.success:
             raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
                                f'{self.k}: {sol.message}')

@@ -31,8 +31,8 @@ import sys
 import numpy as np
 from rclpy.clock import Clock, ClockType
 
-from mlmpc_core.config import n_samples
-from mlmpc_core.controllers import control, make_controller, make_learner
+from mlmpc_core.controllers import control
+from mlmpc_core.methods import make_controller, make_learner
 from mlmpc_core.model_check import memory_rejection, model_rejection
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.sequence import Drops, MeasurementSequence, model_run_rejection
@@ -56,8 +56,8 @@ class MpcNode(ManagedNode):
     def configure(self) -> None:
         self.cfg = read_config(self)
         self.auth = read_auth(self)
-        self.method = self.cfg['learner']['method']
-        self.K = n_samples(self.cfg)
+        self.method = self.cfg.learner.method
+        self.K = self.cfg.n_samples
         self.ny, self.nu = io_sizes(self.cfg)
         self._fresh_run_state()
         self.pub = self.create_publisher(ControlInput, names.CONTROL_INPUT, qos.SAMPLE)
@@ -66,7 +66,7 @@ class MpcNode(ManagedNode):
         self.create_service(UpdateModel, names.UPDATE_MODEL, self.on_update_model)
         self.create_service(GetStatus, names.status_service('mpc'), self.on_status)
         self.sync_client = self.create_client(GetModel, names.GET_MODEL)
-        self.get_logger().info(f'mpc: method {self.method}, horizon {self.cfg["mpc"]["horizon"]}, '
+        self.get_logger().info(f'mpc: method {self.method}, horizon {self.cfg.mpc.horizon}, '
                                f'{self.K} samples per batch')
 
     def _fresh_run_state(self) -> None:

@@ -40,21 +40,21 @@ IDENTIFIED = 0.5
 class ThetaFilter:
     """EKF on (x, delta) for one batch; `step` returns the current delta."""
 
-    def __init__(self, cfg: dict):
-        a = cfg['mpc']['adaptation']
-        self.dt = float(cfg['plant']['dt'])
-        self.r = float(a['meas_std']) ** 2
-        self.q_x = float(a['model_std']) ** 2
-        self.q_d = float(a['theta_walk']) ** 2
-        self.p_d0 = float(a['theta_std0']) ** 2
-        self.theta_min = float(cfg['learner']['theta_min'])
-        self.theta_max = float(cfg['learner']['theta_max'])
-        self.max_rel = float(a['max_rel'])
-        self.z_apply = float(a['z_apply'])
-        self.dead_rel = float(a['dead_rel'])
-        self.nis_max = float(a['nis_max'])
-        self.nis_window = int(a['window'])
-        self.persist = int(a['persist'])
+    def __init__(self, cfg):
+        a = cfg.mpc.adaptation
+        self.dt = float(cfg.plant.dt)
+        self.r = float(a.meas_std) ** 2
+        self.q_x = float(a.model_std) ** 2
+        self.q_d = float(a.theta_walk) ** 2
+        self.p_d0 = float(a.theta_std0) ** 2
+        self.theta_min = float(cfg.learner.theta_min)
+        self.theta_max = float(cfg.learner.theta_max)
+        self.max_rel = float(a.max_rel)
+        self.z_apply = float(a.z_apply)
+        self.dead_rel = float(a.dead_rel)
+        self.nis_max = float(a.nis_max)
+        self.nis_window = int(a.window)
+        self.persist = int(a.persist)
         self.nis_gain = 1.0 / self.nis_window
         self.reset(None, None, None)
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import n_samples
-from .controllers import control, make_controller, make_learner
+from .controllers import control
 from .data import BatchData, ControlResult, LpvModel, Measurement
+from .methods import make_controller, make_learner
 from .plants import make_plant
 from .reference import reference_trajectory
 from .summary import batch_entry, control_stats, write_summary, write_trajectory
@@ -59,12 +59,12 @@ def run_batch(plant, ctrl, model: LpvModel, batch: int, reference) -> tuple[Batc
 class CampaignRecorder:
     """Writes summary.json after every batch (atomically) and the batch's .npz."""
 
-    def __init__(self, cfg: dict, out_dir, entries: list[dict] | None = None):
+    def __init__(self, cfg, out_dir, entries: list[dict] | None = None):
         """entries: those of the batches already done (a campaign picked up again)."""
         self.cfg = cfg
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.method = cfg['learner']['method']
+        self.method = cfg.learner.method
         self.entries: list[dict] = list(entries or [])
         self.warm_start: dict | None = None  # where batch 1's model and memory came from
 
@@ -84,19 +84,19 @@ class CampaignRecorder:
         if truth is not None and 'theta' in truth:
             entry['theta_true'] = float(truth['theta'])
         self.entries.append(entry)
-        if self.cfg['output']['trajectories']:
+        if self.cfg.output.trajectories:
             write_trajectory(self.out_dir, data, model, results, truth)
         write_summary(self.out_dir, self.cfg, self.method, self.entries)
         return entry
 
     def finish(self) -> None:
-        if self.cfg['output']['figures']:
-            from .figures import make_figures
-            make_figures(self.out_dir, self.cfg['output']['tracking_batches'])
+        if self.cfg.output.figures:
+            from .case_study import make_figures
+            make_figures(self.out_dir, self.cfg.output.tracking_batches)
 
 
-def run_offline(cfg: dict, out_dir, progress=None, plant=None) -> list[dict]:
-    """Run cfg['batches'] batches of Algorithm 2; returns the summary entries.
+def run_offline(cfg, out_dir, progress=None, plant=None) -> list[dict]:
+    """Run cfg.batches batches of Algorithm 2; returns the summary entries.
 
     progress(batch, n_batches, entry) is called after every batch; plant, if given, is
     used instead of make_plant(cfg) (an experiment's wrapped plant)."""
@@ -104,16 +104,16 @@ def run_offline(cfg: dict, out_dir, progress=None, plant=None) -> list[dict]:
     ctrl = make_controller(cfg)
     learner = make_learner(cfg)
     reference = reference_trajectory(cfg)
-    assert plant.n_samples == n_samples(cfg)
+    assert plant.n_samples == cfg.n_samples
     model, origin = learner.initial_model(), None
-    if cfg['learner']['warm_start'] is not None:  # refused (WarmStartError) before any file
+    if cfg.learner.warm_start is not None:  # refused (WarmStartError) before any file
         from .warm_start import load_offline
         ws = load_offline(cfg)
         model, origin = ws.model, ws.source
         ctrl.set_memory(ws.u_prev)
     rec = CampaignRecorder(cfg, out_dir)
     rec.warm_start = origin
-    B = int(cfg['batches'])
+    B = int(cfg.batches)
     for batch in range(1, B + 1):
         data, results = run_batch(plant, ctrl, model, batch, reference)
         stats = ctrl.stats()

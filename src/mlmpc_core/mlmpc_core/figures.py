@@ -1,6 +1,6 @@
 """PNG figures from a campaign output folder (matplotlib Agg, no display needed).
 
-`make_figures` draws those of the folder's case study (CaseStudy.figures); the generic
+`case_study.make_figures` draws those of the folder's case study (CaseStudy.figures); the generic
 ones, which a case study of the Eq. 7 form gets by default:
 
 tracking.png   y, reference and u of selected batches (a grid)
@@ -24,9 +24,7 @@ from .summary import load_campaign  # noqa: E402
 def _selected(batches: list[int], chosen=None) -> list[int]:
     if chosen:
         return [b for b in chosen if b in batches]
-    last = max(batches)
-    want = [1, 2, 6, 7, 8, last]
-    return sorted({b for b in want if b in batches})
+    return sorted({b for b in (1, 2, max(batches)) if b in batches})
 
 
 def save(fig, path: Path) -> Path:
@@ -147,15 +145,6 @@ def generic_figures(doc: dict, out_dir: Path, batches=None) -> list[Path]:
         paths += [plot_tracking(doc, out_dir / 'tracking.png', batches),
                   plot_d_hat(doc, out_dir / 'd_hat.png', batches)]
     return paths
-
-
-def make_figures(out_dir, batches=None, doc: dict | None = None) -> list[Path]:
-    """The figures of a campaign folder (or of `doc`, built elsewhere, e.g. from logs),
-    as its case study draws them."""
-    from .case_study import get_case
-    out_dir = Path(out_dir)
-    doc = load_campaign(out_dir) if doc is None else doc
-    return get_case(doc['config']['plant']['kind']).figures(doc, out_dir, batches)
 
 
 def compare_methods(out_dirs: dict, png) -> Path:

@@ -44,7 +44,7 @@ def unit_name(index: int) -> str:
 class UnitPlan:
     name: str
     overrides: dict  # dotted key -> value, over the fleet's config
-    cfg: dict
+    cfg: object  # its Settings
     warm_source: dict | None = None  # which unit it starts from, and why
 
 
@@ -66,7 +66,7 @@ def scenario_distance(a: dict, b: dict) -> float:
     return float(np.sqrt(np.mean(np.square(rel))))
 
 
-def closest_source(source: Path, cfg: dict) -> dict:
+def closest_source(source: Path, cfg) -> dict:
     """The warm start of a unit of config `cfg` from `source`: a unit's folder (that
     unit), or a fleet's folder (the unit whose last batch's plant is closest to this
     unit's batch 1 by scenario_distance). {'dir', 'batch', 'unit', 'criterion', ...}."""
@@ -147,7 +147,7 @@ def plan_fleet(config_path, sets, n_units: int, *, seed: int = 0, draw: bool = T
     return plans
 
 
-def _unit_config(config_path, sets, overrides: dict) -> dict:
+def _unit_config(config_path, sets, overrides: dict):
     return load_config(config_path, [*sets, *(_override_text(k, v)
                                               for k, v in overrides.items())])
 

@@ -99,8 +99,8 @@ def _atomic_write_bytes(path: Path, writer) -> None:
         raise
 
 
-def write_summary(out_dir, cfg: dict, method: str, entries: list[dict], extra: dict | None = None):
-    doc = {'method': method, 'config': jsonable(cfg), 'batches': jsonable(entries)}
+def write_summary(out_dir, cfg, method: str, entries: list[dict], extra: dict | None = None):
+    doc = {'method': method, 'config': jsonable(cfg.to_dict()), 'batches': jsonable(entries)}
     if extra:
         doc.update(jsonable(extra))
     text = json.dumps(doc, indent=1, allow_nan=False).encode()

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import ConfigError, _merge, default_config, n_samples, read_yaml, validate
+from .config import ConfigError, read_yaml, settings_from
 from .data import BatchData, LpvModel
 from .model_check import memory_rejection, model_rejection
 from .summary import SUMMARY, trajectory_path
@@ -48,13 +48,13 @@ def source_spec(value) -> tuple[Path, int | None]:
     """(folder, pinned batch or None) of a `learner.warm_start` value."""
     if isinstance(value, (str, Path)):
         return Path(value).expanduser(), None
-    if isinstance(value, dict) and set(value) <= {'dir', 'batch'} and 'dir' in value:
+    if hasattr(value, 'keys') and set(value) <= {'dir', 'batch'} and 'dir' in value:
         batch = value.get('batch')
         return Path(str(value['dir'])).expanduser(), None if batch is None else int(batch)
     raise WarmStartError(f'learner.warm_start must be a folder or {{dir, batch}}, got {value!r}')
 
 
-def source_config(folder: Path, cfg: dict) -> dict:
+def source_config(folder: Path, cfg):
     """The source's config (its config.yaml, else the one in summary.json), refused if it
     cannot start a unit of config `cfg`."""
     folder = Path(folder)
@@ -66,10 +66,8 @@ def source_config(folder: Path, cfg: dict) -> dict:
         raise WarmStartError(f'{folder} holds no campaign (no {CONFIG}, no {SUMMARY})')
     if not isinstance(raw, dict):
         raise WarmStartError(f'{folder / where}: no config in it')
-    src = default_config()
     try:
-        _merge(src, raw, '')
-        validate(src)
+        src = settings_from(raw)
     except ConfigError as exc:
         raise WarmStartError(f'{folder / where}: its config is not usable here: {exc}') from None
     reason = fit_rejection(src, cfg)
@@ -78,17 +76,17 @@ def source_config(folder: Path, cfg: dict) -> dict:
     return src
 
 
-def fit_rejection(src_cfg: dict, cfg: dict) -> str:
+def fit_rejection(src_cfg, cfg) -> str:
     """Why a source of config src_cfg cannot start a unit of config cfg, or ''."""
-    a, b = src_cfg['plant'], cfg['plant']
-    if a['kind'] != b['kind']:
-        return (f"the source is another case study (plant.kind {a['kind']!r}, "
-                f"this unit {b['kind']!r})")
-    if n_samples(src_cfg) != n_samples(cfg):
-        return (f'the source has {n_samples(src_cfg)} samples per batch, '
-                f'this unit {n_samples(cfg)}')
-    if abs(float(a['dt']) - float(b['dt'])) > 1e-12 * float(b['dt']):
-        return f"the source samples every {a['dt']:g} min, this unit every {b['dt']:g} min"
+    a, b = src_cfg.plant, cfg.plant
+    if a.kind != b.kind:
+        return (f'the source is another case study (plant.kind {a.kind!r}, '
+                f'this unit {b.kind!r})')
+    if src_cfg.n_samples != cfg.n_samples:
+        return (f'the source has {src_cfg.n_samples} samples per batch, '
+                f'this unit {cfg.n_samples}')
+    if abs(float(a.dt) - float(b.dt)) > 1e-12 * float(b.dt):
+        return f'the source samples every {a.dt:g} min, this unit every {b.dt:g} min'
     return ''
 
 
@@ -101,11 +99,11 @@ def finished_offline(folder: Path) -> list[int]:
     return sorted(b for b in done if trajectory_path(folder, b).is_file())
 
 
-def offline_batch(folder: Path, batch: int, src_cfg: dict) -> tuple[BatchData, LpvModel]:
+def offline_batch(folder: Path, batch: int, src_cfg) -> tuple[BatchData, LpvModel]:
     """(the batch as the source's learner saw it, the model it ran on) from its .npz."""
     from .summary import load_trajectory
     tr = load_trajectory(folder, batch)
-    K = n_samples(src_cfg)
+    K = src_cfg.n_samples
     data = BatchData(batch=int(batch), dt=float(tr['dt']), t=tr['t'], y=tr['y'], x=tr['x'],
                      u=tr['u'], reference=tr['reference'])
     if data.u.shape[0] != K:
@@ -117,11 +115,11 @@ def offline_batch(folder: Path, batch: int, src_cfg: dict) -> tuple[BatchData, L
     return data, model
 
 
-def candidate_from(cfg: dict, src_cfg: dict, data: BatchData, ran_on: LpvModel,
+def candidate_from(cfg, src_cfg, data: BatchData, ran_on: LpvModel,
                    source: dict) -> WarmStart:
     """The source's estimate after `data` (its last batch) and its applied u, checked
     against this unit's config."""
-    from .controllers import make_learner
+    from .methods import make_learner
     reason = fit_rejection(src_cfg, cfg)
     if reason:
         raise WarmStartError(f"{source['dir']}: {reason}")
@@ -136,7 +134,7 @@ def candidate_from(cfg: dict, src_cfg: dict, data: BatchData, ran_on: LpvModel,
     if reason:
         raise WarmStartError(f"{source['dir']}: the source's model or memory fails this "
                              f'unit\'s checks: {reason}')
-    source = {**source, 'method': src_cfg['learner']['method'],
+    source = {**source, 'method': src_cfg.learner.method,
               'model_theta_hat_mean': float(np.mean(model.theta_hat)),
               'u_prev_mean': float(np.mean(u_prev))}
     return WarmStart(model=model, u_prev=u_prev, source=source)
@@ -153,9 +151,9 @@ def pick_batch(done: list[int], pinned: int | None, folder: Path) -> int:
     return pinned
 
 
-def load_offline(cfg: dict) -> WarmStart:
+def load_offline(cfg) -> WarmStart:
     """Warm start of `cfg` from an offline (or any) folder's summary and trajectories."""
-    folder, pinned = source_spec(cfg['learner']['warm_start'])
+    folder, pinned = source_spec(cfg.learner.warm_start)
     if not folder.is_dir():
         raise WarmStartError(f'learner.warm_start: {folder} is not a folder')
     src_cfg = source_config(folder, cfg)

@@ -22,7 +22,7 @@ def _clean(a) -> list:
 
 
 class BatchLogs:
-    def __init__(self, out_dir, cfg: dict):
+    def __init__(self, out_dir, cfg):
         self.out_dir = Path(out_dir) if out_dir else None
         self.cfg = cfg
         self._cache: dict[int, tuple[float, dict]] = {}  # batch -> (mtime, figure)
@@ -72,13 +72,13 @@ class BatchLogs:
                 data, results, _ = batch_from_log(read_batch_log(path), self.cfg, int(batch))
             except (BatchLogError, ValueError, KeyError) as exc:
                 raise ValueError(f'{path.name}: {exc}') from None
-            m = self.cfg['mpc']
+            m = self.cfg.mpc
             n = len(data.t)
             first = lambda a, rows: np.asarray(a, float).reshape(rows, -1)[:, 0]  # noqa: E731
             fig = {'batch': int(batch), 'log': path.name, 't': _clean(data.t),
                    'y': _clean(first(data.y, n)), 'reference': _clean(first(data.reference, n)),
-                   'u': _clean(first(data.u, n - 1)), 'u_min': float(m['u_min']),
-                   'u_max': float(m['u_max']), 'error_norm': float(data.error_norm()),
+                   'u': _clean(first(data.u, n - 1)), 'u_min': float(m.u_min),
+                   'u_max': float(m.u_max), 'error_norm': float(data.error_norm()),
                    'held': [k for k, r in enumerate(results) if r.status in ('held',
                                                                             'rejected')]}
             self._cache[int(batch)] = (mtime, fig)

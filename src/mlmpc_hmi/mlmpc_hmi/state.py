@@ -25,7 +25,6 @@ import numpy as np
 
 from mlmpc_core import health
 from mlmpc_core.case_study import case_of
-from mlmpc_core.config import n_samples
 from mlmpc_core.reference import reference_trajectory, sample_times
 
 NODES = ('plant', 'mpc', 'learner')
@@ -56,7 +55,7 @@ def json_clean(doc):
 
 
 class HmiState:
-    def __init__(self, cfg: dict, *, stale_after_s: float = health.DEFAULT_STALE_AFTER_S,
+    def __init__(self, cfg, *, stale_after_s: float = health.DEFAULT_STALE_AFTER_S,
                  startup_grace_s: float = STARTUP_GRACE_S, nodes=NODES, clock=time.monotonic,
                  wall=time.time, log_size: int = 200):
         self.lock = threading.Lock()
@@ -64,15 +63,15 @@ class HmiState:
         self.stale_after_s = float(stale_after_s)
         self.startup_grace_s = max(float(startup_grace_s), self.stale_after_s)
         self.nodes = tuple(nodes)
-        self.K = n_samples(cfg)
-        m = cfg['mpc']
+        self.K = cfg.n_samples
+        m = cfg.mpc
         y_label, u_label = case_of(cfg).labels
         ref = np.asarray(reference_trajectory(cfg), float).reshape(len(sample_times(cfg)), -1)
         self.static = {
-            'plant': cfg['plant']['kind'], 'method': cfg['learner']['method'],
-            'batches': int(cfg['batches']), 'K': self.K, 'dt': float(cfg['plant']['dt']),
+            'plant': cfg.plant.kind, 'method': cfg.learner.method,
+            'batches': int(cfg.batches), 'K': self.K, 'dt': float(cfg.plant.dt),
             't': sample_times(cfg).tolist(), 'reference': ref[:, 0].tolist(),
-            'u_min': float(m['u_min']), 'u_max': float(m['u_max']),
+            'u_min': float(m.u_min), 'u_max': float(m.u_max),
             'y_label': y_label, 'u_label': u_label, 'stale_after_s': self.stale_after_s}
         self.started = clock()
         self.run = None  # (batch, attempt) of the trend

@@ -31,8 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from mlmpc_core.campaign import CampaignRecorder
-from mlmpc_core.config import n_samples
-from mlmpc_core.controllers import make_learner
+from mlmpc_core.methods import make_learner
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.sequence import Drops, MeasurementSequence, ProposalSet, merge_counts
 from mlmpc_core.supervision import BatchSupervisor, Phase, Timeouts
@@ -115,11 +114,11 @@ class LearnerNode(ManagedNode):
         self.out_dir = Path(self.get_parameter('out_dir').value)
         self.out_dir.mkdir(parents=True, exist_ok=True)
 
-        self.method = self.cfg['learner']['method']
-        self.B = int(self.cfg['batches'])
-        self.K = n_samples(self.cfg)
+        self.method = self.cfg.learner.method
+        self.B = int(self.cfg.batches)
+        self.K = self.cfg.n_samples
         ny, nu = io_sizes(self.cfg)
-        self.u_init = float(self.cfg['mpc']['u_init'])
+        self.u_init = float(self.cfg.mpc.u_init)
         self.estimator = make_learner(self.cfg)
         self.measurements = MeasurementSequence(self.K, ny, strict=True)
         self.proposals = ProposalSet(self.K, nu)

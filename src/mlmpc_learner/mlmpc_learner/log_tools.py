@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 
 from mlmpc_core.campaign import batch_data
-from mlmpc_core.config import n_samples
 from mlmpc_core.data import ControlResult, LpvModel
 from mlmpc_core.reference import reference_trajectory
 from mlmpc_core.summary import batch_entry, control_stats
@@ -52,7 +51,7 @@ _NOT_FRESH = {MeasurementMsg.INPUT_HELD: 'held', MeasurementMsg.INPUT_REJECTED: 
 UNRECORDED = 'unrecorded'
 
 
-def batch_from_log(log: dict, cfg: dict, batch: int):
+def batch_from_log(log: dict, cfg, batch: int):
     """BatchData, ControlResults and the plant's END detail of one batch, from its MCAP.
 
     The inputs are what the plant applied (each measurement's u_applied), never the MPC's
@@ -65,7 +64,7 @@ def batch_from_log(log: dict, cfg: dict, batch: int):
     proposals = {int(msg.sample): msg for _, _, msg in
                  log['topics'].get(names.CONTROL_INPUT, {}).get('messages', [])
                  if msg.batch == batch}
-    K = n_samples(cfg)
+    K = cfg.n_samples
     if [m.sample for m in meas] != list(range(K + 1)):
         raise ValueError(f'batch {batch} log is incomplete: {len(meas)} measurements '
                          f'(need {K + 1})')
@@ -82,7 +81,7 @@ def batch_from_log(log: dict, cfg: dict, batch: int):
             results.append(control_from_msg(proposals[k]))
         else:  # the MPC's input, applied, but its proposal died in flight with the MPC
             results.append(ControlResult(u=u, status=UNRECORDED, solve_us=float('nan')))
-    data = batch_data(batch, cfg['plant']['dt'], [measurement_from_msg(m) for m in meas],
+    data = batch_data(batch, cfg.plant.dt, [measurement_from_msg(m) for m in meas],
                       applied, reference_trajectory(cfg))
     ends = [msg for _, _, msg in log['topics'].get(names.BATCH_EVENT, {}).get('messages', [])
             if msg.batch == batch and msg.event == BatchEvent.END]
@@ -108,10 +107,10 @@ def model_from_log(log: dict, batch: int, previous: LpvModel | None = None):
     return model_from_msg(found) if found is not None else None
 
 
-def estimate_from_log(path, cfg: dict, estimator=None, previous: LpvModel | None = None):
+def estimate_from_log(path, cfg, estimator=None, previous: LpvModel | None = None):
     """(model for batch + 1, batch, model the batch ran on) from one finished log.
     ``previous``: the model the batch before ran on (needed only after a MODEL_KEPT)."""
-    from mlmpc_core.controllers import make_learner
+    from mlmpc_core.methods import make_learner
     path = Path(path)
     log = read_batch_log(path)
     if (log['metadata'].get('custom_data') or {}).get('incomplete') == 'true':
@@ -229,7 +228,7 @@ def _sim_span(log: dict):
     return (max(ns) - min(ns)) / 1e9
 
 
-def inspect_log(path, cfg: dict | None = None) -> dict:
+def inspect_log(path, cfg = None) -> dict:
     """What a log holds and whether it is whole. Never raises on a damaged file.
 
     status: 'complete' | 'salvaged' (readable, marked incomplete) | 'incomplete' (cut:
@@ -314,13 +313,13 @@ def _inspect_damaged(path: Path, rep: dict, error: str) -> dict:
 
 # ---------------------------------------------------------------------------- figures
 
-def figures_from_logs(paths, cfg: dict, out_dir, batches=None) -> list[Path]:
-    """The campaign figures of the config's case study (mlmpc_core.figures.make_figures)
+def figures_from_logs(paths, cfg, out_dir, batches=None) -> list[Path]:
+    """The campaign figures of the config's case study (mlmpc_core.case_study.make_figures)
     from complete logs alone: the model each batch ran on, and the plant's truth (theta,
     d, true output) where its END event carries it."""
-    from mlmpc_core import figures
+    from mlmpc_core.case_study import make_figures
     entries, trajs = [], {}
-    method = cfg['learner']['method']
+    method = cfg.learner.method
     for path in paths:
         try:
             log = read_batch_log(path)
@@ -358,6 +357,6 @@ def figures_from_logs(paths, cfg: dict, out_dir, batches=None) -> list[Path]:
     if not entries:
         raise BatchLogError('no complete batch log to plot')
     entries.sort(key=lambda e: e['batch'])
-    doc = {'method': method, 'config': cfg, 'batches': entries, 'trajectories': trajs}
-    return figures.make_figures(Path(out_dir), batches, doc=doc)
+    doc = {'method': method, 'config': cfg.to_dict(), 'batches': entries, 'trajectories': trajs}
+    return make_figures(Path(out_dir), batches, doc=doc)
 

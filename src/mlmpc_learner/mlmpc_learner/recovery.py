@@ -70,7 +70,7 @@ class Standing:
     notes: list[str] = field(default_factory=list)  # what the recovery did
 
 
-def recover(out_dir, cfg: dict) -> Standing:
+def recover(out_dir, cfg) -> Standing:
     """Rebuild the campaign's standing from `out_dir`; a folder without logs is batch 1."""
     out_dir = Path(out_dir)
     notes: list[str] = []
@@ -88,7 +88,7 @@ def recover(out_dir, cfg: dict) -> Standing:
                                 'the model the batch ran on is unknown')
         if batch not in entries:  # the learner stopped between the log and the summary
             entries[batch] = batch_entry(data, ran_on, control_stats(results),
-                                         cfg['learner']['method'],
+                                         cfg.learner.method,
                                          {'log': batch_log_path(out_dir, batch).name,
                                           'faults': [{'kind': 'entry_rebuilt_from_log'}]})
             notes.append(f'batch {batch}: summary entry rebuilt from its log')

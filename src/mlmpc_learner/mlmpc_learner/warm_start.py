@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mlmpc_core.config import n_samples
 from mlmpc_core.summary import SUMMARY
 from mlmpc_core.warm_start import (WarmStartError, candidate_from, load_offline, pick_batch,
                                    source_config, source_spec)
@@ -35,7 +34,7 @@ def finished_logs(folder: Path) -> list[int]:
     return done
 
 
-def from_logs(cfg: dict, folder: Path, pinned: int | None):
+def from_logs(cfg, folder: Path, pinned: int | None):
     src_cfg = source_config(folder, cfg)
     batch = pick_batch(finished_logs(folder), pinned, folder)
     with tempfile.TemporaryDirectory(prefix='warm_start_') as view:
@@ -56,11 +55,11 @@ def from_logs(cfg: dict, folder: Path, pinned: int | None):
     return candidate_from(cfg, src_cfg, standing.last_data, standing.ran_on, source)
 
 
-def warm_start_for(cfg: dict):
+def warm_start_for(cfg):
     """The WarmStart of `cfg`'s learner.warm_start (None without one); WarmStartError
     with the reason when the source does not fit. A launcher can call it before it
     starts any node."""
-    value = cfg['learner']['warm_start']
+    value = cfg.learner.warm_start
     if value is None:
         return None
     folder, pinned = source_spec(value)
@@ -69,7 +68,7 @@ def warm_start_for(cfg: dict):
     return from_logs(cfg, folder, pinned) if finished_logs(folder) else load_offline(cfg)
 
 
-def batch1_candidate(cfg: dict, initial):
+def batch1_candidate(cfg, initial):
     """(model, u_prev, source) for batch 1 of a fresh campaign, for the learner node.
 
     Without learner.warm_start: the estimator's `initial` model, u_init and None. With
@@ -80,5 +79,5 @@ def batch1_candidate(cfg: dict, initial):
     except WarmStartError as exc:
         raise SystemExit(f'learner: learner.warm_start refused: {exc}') from None
     if ws is None:
-        return initial, np.full(n_samples(cfg), float(cfg['mpc']['u_init'])), None
+        return initial, np.full(cfg.n_samples, float(cfg.mpc.u_init)), None
     return ws.model, ws.u_prev, ws.source

@@ -113,9 +113,9 @@ class PlantNode(ManagedNode):
     def configure(self) -> None:
         self.cfg = read_config(self)
         self.auth = read_auth(self)
-        m = self.cfg['mpc']
-        self.u_bounds = (float(m['u_min']), float(m['u_max']))
-        self.du_bounds = (float(m['du_min']), float(m['du_max']))
+        m = self.cfg.mpc
+        self.u_bounds = (float(m.u_min), float(m.u_max))
+        self.du_bounds = (float(m.du_min), float(m.du_max))
         check_parameters(self, self.checks)
         self.plant = make_plant(self.cfg)
         self.K = self.plant.n_samples
@@ -123,7 +123,7 @@ class PlantNode(ManagedNode):
         self.batch = self.attempt = 0
         self.last_started = None  # (batch, attempt) of the last run; None: a fresh plant
         self.k = 0
-        self.u_last = np.array([float(m['u_init'])])
+        self.u_last = np.array([float(m.u_init)])
         self.u_fresh = None  # input received for the current sample, if any
         self.published_at = 0.0  # perf_counter of the current sample's measurement
         self.drops = Drops()
@@ -137,7 +137,7 @@ class PlantNode(ManagedNode):
         self.create_service(StartBatch, names.START_BATCH, self.on_start_batch)
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         self.get_logger().info(
-            f'plant {self.cfg["plant"]["kind"]}: {self.K} samples of {self.plant.dt} min, '
+            f'plant {self.cfg.plant.kind}: {self.K} samples of {self.plant.dt} min, '
             f'timing {self.get_parameter("timing_mode").value}')
 
     def health_values(self) -> dict:  # /diagnostics, 1 Hz
@@ -225,7 +225,7 @@ class PlantNode(ManagedNode):
         self.batch, self.attempt = run
         self.last_started = run
         self.k = 0
-        self.u_last = np.array([float(self.cfg['mpc']['u_init'])])
+        self.u_last = np.array([float(self.cfg.mpc.u_init)])
         self.u_fresh = None
         self.running = True
         theta = float(self.plant.theta)  # NaN where the plant knows it only at the end

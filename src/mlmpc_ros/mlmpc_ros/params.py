@@ -28,7 +28,7 @@ def declare_config_params(node) -> None:
             read_only=True)
 
 
-def read_config(node) -> dict:
+def read_config(node):
     """The config the parameters name, loaded now (a managed node: when it configures).
     ConfigError names the bad key."""
     path = node.get_parameter('config_file').value or None
@@ -36,7 +36,7 @@ def read_config(node) -> dict:
     return load_config(path, overrides)
 
 
-def declare_config(node) -> dict:
+def declare_config(node):
     """Declare the config parameters and return the loaded config (SystemExit if bad)."""
     declare_config_params(node)
     try:

@@ -1,4 +1,5 @@
-"""The controllers, and which one (and which learner) runs for each `learner.method`.
+"""The controllers; which one runs for each `learner.method` is the method table's
+(mlmpc_core.methods):
 
     m1, m1_ls, m2, m3, ilmpc, none -> MlMpc (mpc.py: the QP of Eq. 7 on the learned LPV model)
     ilc                            -> IlcFeedforward (ilc.py: applies model.u_ff[k], clipped)
@@ -13,27 +14,6 @@ the one call the batch loop (offline and ROS) uses, so every controller gets wha
 from __future__ import annotations
 
 from ..data import ControlResult, Measurement
-
-
-def make_controller(cfg: dict):
-    method = cfg['learner']['method']
-    if method == 'ilc':
-        from .ilc import IlcFeedforward
-        return IlcFeedforward(cfg)
-    if method == 'nmpc':
-        from .nmpc import NmpcController
-        return NmpcController(cfg)
-    from .mpc import MlMpc
-    return MlMpc(cfg)
-
-
-def make_learner(cfg: dict):
-    """The estimator of the method; for the exact-model bound, the plant's true theta."""
-    if cfg['learner']['method'] == 'nmpc':
-        from .nmpc import ExactModelLearner
-        return ExactModelLearner(cfg)
-    from ..estimators import make_estimator
-    return make_estimator(cfg)
 
 
 def control(ctrl, m: Measurement) -> ControlResult:

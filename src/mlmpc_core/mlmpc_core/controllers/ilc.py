@@ -14,9 +14,9 @@ from .input_constraints import InputBounds
 class IlcFeedforward:
     """Open-loop controller applying model.u_ff (controller interface of DESIGN.md)."""
 
-    def __init__(self, cfg: dict):
-        self.bounds = InputBounds.from_config(cfg['mpc'])
-        self.u_init = float(cfg['mpc']['u_init'])
+    def __init__(self, cfg):
+        self.bounds = InputBounds.from_config(cfg.mpc)
+        self.u_init = float(cfg.mpc.u_init)
         self.u_ff = None
         self.u_last = self.u_init
         self.samples = 0

@@ -34,8 +34,8 @@ class InputBounds:
     Du_max: float
 
     @classmethod
-    def from_config(cls, mpc_cfg: dict) -> 'InputBounds':
-        return cls(*(float(mpc_cfg[key]) for key in
+    def from_config(cls, mpc_cfg) -> 'InputBounds':
+        return cls(*(float(getattr(mpc_cfg, key)) for key in
                      ('u_min', 'u_max', 'du_min', 'du_max', 'Du_min', 'Du_max')))
 
     def box(self, u_last: float, u_prev: float) -> tuple[float, float]:

@@ -44,7 +44,6 @@ import scipy.sparse as sp
 from numpy.lib.stride_tricks import sliding_window_view as _windows
 
 from ..case_study import case_of
-from ..config import n_samples
 from ..data import ControlResult, LpvModel
 from ..lpv import zoh
 from ..reference import reference_trajectory
@@ -69,29 +68,29 @@ def _scalar_measurement(y_k) -> float:
 class MlMpc:
     """ML-MPC controller (Eq. 7) with batch-to-batch memory of u and delta u."""
 
-    def __init__(self, cfg: dict):
-        m = cfg['mpc']
+    def __init__(self, cfg):
+        m = cfg.mpc
         self.cfg = cfg
-        self.K = n_samples(cfg)
-        self.dt = float(cfg['plant']['dt'])
-        self.N = int(min(m['horizon'], self.K))
+        self.K = cfg.n_samples
+        self.dt = float(cfg.plant.dt)
+        self.N = m.horizon_for(self.K)
         self.reference = reference_trajectory(cfg)  # (K+1,)
-        self.Q, self.R, self.P = float(m['Q']), float(m['R']), float(m['P'])
+        self.Q, self.R, self.P = float(m.Q), float(m.R), float(m.P)
         # OSQP works best with O(1) data: divide the objective by the largest weight
         self.obj_scale = max(self.Q, self.R, self.P) or 1.0
         self.bounds = InputBounds.from_config(m)
         self.u_min, self.u_max = self.bounds.u_min, self.bounds.u_max
         self.du_min, self.du_max = self.bounds.du_min, self.bounds.du_max
         self.Du_min, self.Du_max = self.bounds.Du_min, self.bounds.Du_max
-        self.x_min, self.x_max = m['x_min'], m['x_max']
-        self.xN_min, self.xN_max = m['terminal_x_min'], m['terminal_x_max']
+        self.x_min, self.x_max = m.x_min, m.x_max
+        self.xN_min, self.xN_max = m.terminal_x_min, m.terminal_x_max
         self.has_state_rows = any(v is not None for v in
                                   (self.x_min, self.x_max, self.xN_min, self.xN_max))
-        self.u_init = float(m['u_init'])
-        self.inaccurate_tol = float(m.get('inaccurate_tol', 1e-4))
-        self.osqp_settings = dict(m['osqp'])
+        self.u_init = float(m.u_init)
+        self.inaccurate_tol = float(m.inaccurate_tol)
+        self.osqp_settings = m.osqp.as_kwargs()
         self.osqp_settings['verbose'] = False
-        self.solver = str(m.get('solver', 'osqp'))
+        self.solver = m.solver
         self._backend = make_backend(self.solver, m)
         # batch-to-batch memory: batch 1 sees u^0 = u_init, delta u^0 = 0
         self.u_prev_batch = np.full(self.K, self.u_init)
@@ -105,10 +104,10 @@ class MlMpc:
         # without the field): its nominal gain, the same as the learner's batch-1 model
         self.b_default = case_of(cfg).nominal_input_gain(cfg)
         self._adapt = None  # within-batch theta correction (adaptation.py); off: None
-        if m.get('online_adaptation'):
+        if m.online_adaptation:
             from ..adaptation import ThetaFilter
             self._adapt = ThetaFilter(cfg)
-            self.adapt_tol = float(m['adaptation']['apply_tol'])
+            self.adapt_tol = float(m.adaptation.apply_tol)
         self._reset_batch_records()
 
     # ---- fixed sparsity pattern -------------------------------------------------------

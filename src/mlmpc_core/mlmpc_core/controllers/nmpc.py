@@ -25,8 +25,8 @@ import osqp
 import scipy.sparse as sp
 
 from ..case_study import case_of
-from ..config import n_samples, theta_for_batch
 from ..data import ControlResult, LpvModel
+from ..estimators._common import Estimator
 from ..trajectory_stats import hold_last, median_p99
 from .input_constraints import InputBounds, accept_status
 
@@ -102,27 +102,27 @@ class NmpcController:
 
     needs_state = True
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         from ..reference import reference_trajectory
 
         self.cfg = cfg
         self.case = case_of(cfg)
-        m, nm = cfg['mpc'], cfg['nmpc']
-        self.K = n_samples(cfg)
-        self.N = int(min(m['horizon'], self.K))
-        self.dt = float(cfg['plant']['dt'])
-        self.nsub = int(nm['substeps'])
-        self.max_iter = int(nm['max_iter'])
-        self.tol = float(nm['tol'])
+        m, nm = cfg.mpc, cfg.nmpc
+        self.K = cfg.n_samples
+        self.N = m.horizon_for(self.K)
+        self.dt = float(cfg.plant.dt)
+        self.nsub = int(nm.substeps)
+        self.max_iter = int(nm.max_iter)
+        self.tol = float(nm.tol)
         self.r = np.asarray(reference_trajectory(cfg), dtype=float).reshape(-1)  # (K+1,)
-        self.u_init = float(m['u_init'])
+        self.u_init = float(m.u_init)
         self.u_prev_batch = np.full(self.K, self.u_init)  # u^(i-1); batch 1: u_init
         # Scale the cost so its largest weight is 1 (argmin unchanged, OSQP tolerances sane).
-        scale = max(m['Q'], m['R'], m['P'], 1e-12)
-        self.wq, self.wr, self.wp = m['Q'] / scale, m['R'] / scale, m['P'] / scale
+        scale = max(m.Q, m.R, m.P, 1e-12)
+        self.wq, self.wr, self.wp = m.Q / scale, m.R / scale, m.P / scale
         self.bounds = m
         self.input_bounds = InputBounds.from_config(m)
-        self.inaccurate_tol = float(m.get('inaccurate_tol', 1e-4))
+        self.inaccurate_tol = float(m.inaccurate_tol)
         self._build_qp()
         self._solve_us: list[float] = []
         self._compute_us: list[float] = []
@@ -138,8 +138,8 @@ class NmpcController:
         D = sp.diags([np.ones(N), -np.ones(N - 1)], [0, -1], format='csc')  # u_j - u_{j-1}
         self.D = D.toarray()
         rows = [eye, D, eye]  # u bounds, delta u bounds, Delta u bounds
-        self.has_xb = m['x_min'] is not None or m['x_max'] is not None
-        self.has_tb = m['terminal_x_min'] is not None or m['terminal_x_max'] is not None
+        self.has_xb = m.x_min is not None or m.x_max is not None
+        self.has_tb = m.terminal_x_min is not None or m.terminal_x_max is not None
         self._G_pattern = sp.csc_matrix(np.tril(np.ones((N, N))))
         if self.has_xb:
             rows.append(self._G_pattern)
@@ -224,7 +224,7 @@ class NmpcController:
             U = u_prev.copy()
         else:
             U = np.concatenate([self.U_guess[1:], self.U_guess[-1:]])
-        U = np.clip(U, m['u_min'], m['u_max'])
+        U = np.clip(U, m.u_min, m.u_max)
 
         # weights on the predicted errors: Q for j=1..Nk-1, P on the terminal one
         w = np.zeros(N)
@@ -237,8 +237,8 @@ class NmpcController:
         q_r = -self.wr * self.D.T @ c
 
         inf = 1e30
-        lo = [np.full(N, m['u_min']), np.full(N, m['du_min']), u_prev + m['Du_min']]
-        hi = [np.full(N, m['u_max']), np.full(N, m['du_max']), u_prev + m['Du_max']]
+        lo = [np.full(N, m.u_min), np.full(N, m.du_min), u_prev + m.Du_min]
+        hi = [np.full(N, m.u_max), np.full(N, m.du_max), u_prev + m.Du_max]
         lo[1][Nk:] = hi[1][Nk:] = 0.0
         lo[2][Nk:], hi[2][Nk:] = -inf, inf
         lo[1][0] += self.u_last
@@ -253,13 +253,13 @@ class NmpcController:
             q = G.T @ (w * (y0 - r)) + q_r
             l_all, u_all = list(lo), list(hi)
             if self.has_xb:
-                xl = np.full(N, -inf if m['x_min'] is None else m['x_min']) - y0
-                xh = np.full(N, inf if m['x_max'] is None else m['x_max']) - y0
+                xl = np.full(N, -inf if m.x_min is None else m.x_min) - y0
+                xh = np.full(N, inf if m.x_max is None else m.x_max) - y0
                 xl[Nk:], xh[Nk:] = -inf, inf
                 l_all.append(xl)
                 u_all.append(xh)
             if self.has_tb:
-                tmin, tmax = m['terminal_x_min'], m['terminal_x_max']
+                tmin, tmax = m.terminal_x_min, m.terminal_x_max
                 l_all.append(np.array([-inf if tmin is None else tmin - y0[Nk - 1]]))
                 u_all.append(np.array([inf if tmax is None else tmax - y0[Nk - 1]]))
             l_v, u_v = np.concatenate(l_all), np.concatenate(u_all)
@@ -279,7 +279,7 @@ class NmpcController:
                 A = self.A if Ax is None else sp.csc_matrix(
                     (Ax, self.A.indices, self.A.indptr), shape=self.A.shape)
                 # osqp 1.1 prints 'Polishing not needed' even with verbose=False: no polish
-                settings = dict(m['osqp'], polishing=False)
+                settings = dict(m.osqp.as_kwargs(), polishing=False)
                 self.solver.setup(P, q, A, l_v, u_v, verbose=False, **settings)
             else:
                 kw = dict(q=q, l=l_v, u=u_v, Px=Px)
@@ -350,22 +350,22 @@ class NmpcController:
                 'sqp_iterations': median_p99(self._iters)}
 
 
-class ExactModelLearner:
+class ExactModelLearner(Estimator):
     """The 'learner' of the exact-model bound: reports the plant's true theta of the batch
     (theta_known; where theta varies inside the batch, the case's theta_for_batch says
-    which value), d_hat = 0 because the exact model itself carries the disturbance. Same
-    interface as an estimator; the NMPC does not read it."""
+    which value), d_hat = 0 because the exact model itself carries the disturbance. An
+    estimator, so a bad batch record is refused as by any other; the NMPC does not read
+    its model."""
 
-    def __init__(self, cfg: dict):
-        self.cfg = cfg
-        self.K = n_samples(cfg)
+    method = 'nmpc'
 
     def _model(self, batch):
-        return LpvModel(batch=batch, theta_hat=np.full(self.K, theta_for_batch(self.cfg, batch)),
+        return LpvModel(batch=batch, theta_hat=np.full(self.K, self.cfg.theta_for_batch(batch)),
                         d_hat=np.zeros(self.K), theta_known=True)
 
     def initial_model(self) -> LpvModel:
         return self._model(1)
 
     def update(self, data, model: LpvModel) -> LpvModel:
+        self._arrays(data, model)
         return self._model(int(data.batch) + 1)

@@ -125,10 +125,10 @@ class DaqpBackend:
         return int(self._info['iterations'])
 
 
-def make_backend(name: str, mpc_cfg: dict):
-    tol = float(mpc_cfg.get('inaccurate_tol', 1e-4))
+def make_backend(name: str, mpc_cfg):
+    tol = float(mpc_cfg.inaccurate_tol)
     if name == 'osqp':
-        return OsqpBackend(mpc_cfg['osqp'], tol)
+        return OsqpBackend(mpc_cfg.osqp.as_kwargs(), tol)
     if name == 'daqp':
         return DaqpBackend({}, tol)  # DAQP's own defaults (primal_tol 1e-6)
     raise ValueError(f"mpc.solver must be one of {SOLVERS}, got {name!r}")

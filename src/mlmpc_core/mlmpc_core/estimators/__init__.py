@@ -1,4 +1,5 @@
-"""Estimators of theta_hat / d_hat between batches, selected by learner.method.
+"""Estimators of theta_hat / d_hat between batches; which one learns for each
+learner.method is the method table's (mlmpc_core.methods).
 
 Every estimator has initial_model() -> LpvModel (batch 1) and
 update(data: BatchData, model: LpvModel) -> LpvModel (for data.batch + 1). They are pure
@@ -7,7 +8,6 @@ gets identical numbers from data read back from a file.
 """
 from __future__ import annotations
 
-from ..case_study import case_of
 from ..data import BatchData, LpvModel
 from ._common import Estimator
 from .ilc import Ilc
@@ -27,20 +27,5 @@ class NoLearning(Estimator):
         return model.copy(batch=int(data.batch) + 1)
 
 
-ESTIMATORS = {'m1': Method1, 'm1_ls': Method1LeastSquares, 'm2': Method2, 'm3': Method3,
-              'ilmpc': IlMpc, 'ilc': Ilc, 'none': NoLearning, 'nmpc': NoLearning}
-
-
-def make_estimator(cfg: dict) -> Estimator:
-    """The case study's own estimator of learner.method if it has one, else the generic one."""
-    method = cfg['learner']['method']
-    own = case_of(cfg).estimator(cfg, method)
-    if own is not None:
-        return own
-    if method not in ESTIMATORS:
-        raise ValueError(f"learner.method must be one of {', '.join(ESTIMATORS)}, got {method!r}")
-    return ESTIMATORS[method](cfg)
-
-
-__all__ = ['make_estimator', 'ESTIMATORS', 'Method1', 'Method1LeastSquares', 'Method2',
-           'Method3', 'IlMpc', 'Ilc', 'NoLearning']
+__all__ = ['Estimator', 'Method1', 'Method1LeastSquares', 'Method2', 'Method3', 'IlMpc', 'Ilc',
+           'NoLearning']

@@ -23,7 +23,6 @@ import math
 import numpy as np
 from scipy import signal
 
-from .. import config as _config
 from .. import lpv as _lpv
 from ..case_study import case_of
 from ..data import BatchData, LpvModel
@@ -108,21 +107,21 @@ class Estimator:
 
     method = 'base'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         self.cfg = cfg
-        self.K = _config.n_samples(cfg)
-        self.dt = float(cfg['plant']['dt'])
-        ln = cfg['learner']
-        self.theta_min = float(ln['theta_min'])
-        self.theta_max = float(ln['theta_max'])
+        self.K = cfg.n_samples
+        self.dt = float(cfg.plant.dt)
+        ln = cfg.learner
+        self.theta_min = float(ln.theta_min)
+        self.theta_max = float(ln.theta_max)
 
     def initial_model(self) -> LpvModel:
         """Batch 1: the constant learner.theta_hat0 / d_hat0 and, for a case study of the
         input-gain form (Eq. 26), its nominal input gain."""
-        ln = self.cfg['learner']
+        ln = self.cfg.learner
         b = case_of(self.cfg).nominal_input_gain(self.cfg)
-        return LpvModel(batch=1, theta_hat=np.full(self.K, float(ln['theta_hat0'])),
-                        d_hat=np.full(self.K, float(ln['d_hat0'])),
+        return LpvModel(batch=1, theta_hat=np.full(self.K, float(ln.theta_hat0)),
+                        d_hat=np.full(self.K, float(ln.d_hat0)),
                         b_hat=None if b is None else np.full(self.K, float(b)))
 
     def _arrays(self, data: BatchData, model: LpvModel, need_x_cols: int = 1):

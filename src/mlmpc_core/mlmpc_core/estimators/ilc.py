@@ -21,15 +21,15 @@ from ._common import Estimator, zero_phase_lowpass
 class Ilc(Estimator):
     method = 'ilc'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        ilc = cfg['learner']['ilc']
-        self.gain = float(ilc['gain'])
-        self.q_cutoff = float(ilc['q_cutoff'])
-        self.q_order = int(ilc['q_order'])
-        self.u_min = float(cfg['mpc']['u_min'])
-        self.u_max = float(cfg['mpc']['u_max'])
-        self.u_init = float(cfg['mpc']['u_init'])
+        ilc = cfg.learner.ilc
+        self.gain = float(ilc.gain)
+        self.q_cutoff = float(ilc.q_cutoff)
+        self.q_order = int(ilc.q_order)
+        self.u_min = float(cfg.mpc.u_min)
+        self.u_max = float(cfg.mpc.u_max)
+        self.u_init = float(cfg.mpc.u_init)
 
     def initial_model(self) -> LpvModel:
         model = super().initial_model()

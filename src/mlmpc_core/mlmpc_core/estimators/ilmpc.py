@@ -25,11 +25,11 @@ from ._common import Estimator, zero_phase_lowpass, zoh_coefficients
 class IlMpc(Estimator):
     method = 'ilmpc'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        self.theta0 = float(cfg['learner']['theta_hat0'])
-        self.lambda_d = float(cfg['learner']['ilmpc']['lambda_d'])
-        self.smooth_cutoff = float(cfg['learner']['ilmpc']['smooth_cutoff'])
+        self.theta0 = float(cfg.learner.theta_hat0)
+        self.lambda_d = float(cfg.learner.ilmpc.lambda_d)
+        self.smooth_cutoff = float(cfg.learner.ilmpc.smooth_cutoff)
 
     def one_step_residual(self, y, u, theta, d):
         a, bd = zoh_coefficients(theta, self.dt)

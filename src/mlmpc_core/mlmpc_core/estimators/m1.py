@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import config as _config
 from ..case_study import case_of
 from ..data import BatchData, LpvModel
 from ._common import Estimator, bilinear_d_factor, theta_from_bilinear, zero_phase_lowpass
@@ -38,9 +37,9 @@ from ._common import Estimator, bilinear_d_factor, theta_from_bilinear, zero_pha
 class Method1(Estimator):
     method = 'm1'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        self.d_interval = cfg['learner']['m1']['d_interval']
+        self.d_interval = cfg.learner.m1.d_interval
         self.case = case_of(cfg)
         self.nx = int(self.case.plant_class.nx)  # f_d needs every measured state
 
@@ -54,7 +53,7 @@ class Method1(Estimator):
     def update(self, data: BatchData, model: LpvModel) -> LpvModel:
         _, x, _ = self._arrays(data, model, need_x_cols=self.nx)
         d_hat = self.d_hat_from(x)
-        theta = _config.theta_for_batch(self.cfg, int(data.batch))
+        theta = self.cfg.theta_for_batch(int(data.batch))
         return LpvModel(batch=int(data.batch) + 1, theta_hat=np.full(self.K, theta),
                         d_hat=d_hat, theta_known=True)
 
@@ -62,10 +61,10 @@ class Method1(Estimator):
 class Method1LeastSquares(Method1):
     method = 'm1_ls'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        self.ridge = float(cfg['learner']['m1_ls']['ridge'])
-        self.prefilter = float(cfg['learner']['m1_ls']['prefilter_cutoff'])
+        self.ridge = float(cfg.learner.m1_ls.ridge)
+        self.prefilter = float(cfg.learner.m1_ls.prefilter_cutoff)
 
     def estimate_theta(self, y: np.ndarray, u: np.ndarray, d: np.ndarray,
                        theta_prior: float) -> float:

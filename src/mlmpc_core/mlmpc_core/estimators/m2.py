@@ -64,16 +64,16 @@ def noise_scale(y: np.ndarray) -> float:
 class Method2(Estimator):
     method = 'm2'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        m2 = cfg['learner']['m2']
-        self.lam = float(m2['lambda'])
-        self.penalty = m2['penalty']
-        self.rho = float(m2['rho'])
-        self.prefilter = float(m2['prefilter_cutoff'])
-        self.noise_floor = float(m2['noise_floor'])
-        self.filter_order = int(m2['filter_order'])
-        self.filter_cutoff = float(m2['filter_cutoff'])
+        m2 = cfg.learner.m2
+        self.lam = float(m2.lambda_)
+        self.penalty = m2.penalty
+        self.rho = float(m2.rho)
+        self.prefilter = float(m2.prefilter_cutoff)
+        self.noise_floor = float(m2.noise_floor)
+        self.filter_order = int(m2.filter_order)
+        self.filter_cutoff = float(m2.filter_cutoff)
         self.osqp_settings = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=100000,
                                   polishing=True, verbose=False)
 

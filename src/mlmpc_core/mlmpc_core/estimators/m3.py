@@ -73,13 +73,13 @@ def theta_direction(y, u, theta, d, dt):
 class Method3(Estimator):
     method = 'm3'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
-        m3 = cfg['learner']['m3']
-        self.gamma_theta = float(m3['gamma_theta'])
-        self.lambda_d = float(m3['lambda_d'])
-        self.eps = float(m3['eps'])
-        self.smooth_cutoff = float(m3['smooth_cutoff'])
+        m3 = cfg.learner.m3
+        self.gamma_theta = float(m3.gamma_theta)
+        self.lambda_d = float(m3.lambda_d)
+        self.eps = float(m3.eps)
+        self.smooth_cutoff = float(m3.smooth_cutoff)
         self.smooth_order = 2
 
     def d_increment(self, ebar, theta):

@@ -4,15 +4,15 @@ from __future__ import annotations
 from ..case_study import case_of
 
 
-def plant_class(cfg: dict):
+def plant_class(cfg):
     return case_of(cfg).plant_class
 
 
-def make_plant(cfg: dict):
+def make_plant(cfg):
     return case_of(cfg).make_plant(cfg)
 
 
-def io_sizes(cfg: dict) -> tuple[int, int]:
+def io_sizes(cfg) -> tuple[int, int]:
     """(ny, nu) of the configured plant: what a node checks a message's size against."""
     return case_of(cfg).io_sizes()
 

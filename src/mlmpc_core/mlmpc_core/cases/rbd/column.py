@@ -64,24 +64,24 @@ def softplus(z):
 
 
 class RbdColumn:
-    """RHS of the column; p = cfg['rbd'] (or defaults)."""
+    """RHS of the column; p = cfg.rbd (or RbdSettings() for the defaults)."""
 
-    def __init__(self, p: dict):
+    def __init__(self, p):
         self.p = p
         d = load()
         self.species = d['species']
         self.vol = d['volatile']  # indices of the 4 volatile species in the 8
         self.th_R = Thermo()
         self.th_T = Thermo(self.vol)
-        self.kin = Kinetics(p.get('kinetics'))
-        self.cp = np.array([float(p['cp'][s]) for s in self.species])
+        self.kin = Kinetics(p.kinetics)
+        self.cp = np.array([float(p.cp[s]) for s in self.species])
         self.cp_v = self.cp[self.vol]
-        self.C_vessel = float(p['C_vessel'])
-        self.tau_tray = float(p['tau_tray'])
-        self.k_boil = float(p['k_boil'])
-        self.s_boil = float(p['s_boil'])
-        self.m_cut = float(p['drum_cut'])
-        self.M_weir = float(p['tray_weir'])
+        self.C_vessel = float(p.C_vessel)
+        self.tau_tray = float(p.tau_tray)
+        self.k_boil = float(p.k_boil)
+        self.s_boil = float(p.s_boil)
+        self.m_cut = float(p.drum_cut)
+        self.M_weir = float(p.tray_weir)
         self.s_weir = 0.01 * self.M_weir
         self.nmin = 1e-12
         self.basis, self.Cb = independent_reactions()

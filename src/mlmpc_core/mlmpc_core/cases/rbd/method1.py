@@ -22,25 +22,25 @@ from ...data import BatchData, LpvModel
 from ...estimators._common import Estimator
 
 
-def nominal_alpha(cfg: dict) -> float:
+def nominal_alpha(cfg) -> float:
     """alpha_Q = 60 / C of the nominal charge, K/(kW min)."""
-    v = cfg['rbd']['alpha_hat0']
+    v = cfg.rbd.alpha_hat0
     if v is not None:
         return float(v)
-    r = cfg['rbd']
-    C = (r['n_acid0'] * r['cp']['RCOOH1D'] + r['n_glycol0'] * r['cp']['ROH']
-         + r['n_water0'] * r['cp']['H2O'] + r['C_vessel'])
+    r = cfg.rbd
+    C = (r.n_acid0 * r.cp['RCOOH1D'] + r.n_glycol0 * r.cp['ROH']
+         + r.n_water0 * r.cp['H2O'] + r.C_vessel)
     return 60.0 / C
 
 
 class Method1Rbd(Estimator):
     method = 'm1'
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         super().__init__(cfg)
         from .column import RbdColumn
         from .plant import IX
-        self.col = RbdColumn(cfg['rbd'])  # its constitutive relations only, no states
+        self.col = RbdColumn(cfg.rbd)  # its constitutive relations only, no states
         self.ix = IX
 
     def terms(self, x: np.ndarray) -> dict:

@@ -12,7 +12,6 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ...config import n_samples
 from ...data import Measurement
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
@@ -26,26 +25,26 @@ IX = {name: i for i, name in enumerate(MEAS_NAMES)}
 IC_KEYS = ('n_acid0', 'n_glycol0', 'n_water0', 'T0')
 
 
-def reflux_profile(cfg: dict) -> np.ndarray:
+def reflux_profile(cfg) -> np.ndarray:
     """Reflux set value per sample interval (K,) in kmol/s."""
-    K = n_samples(cfg)
-    spec = cfg['rbd']['reflux']
+    K = cfg.n_samples
+    spec = cfg.rbd.reflux
     if spec == 'data':
         from .reference import load_reference
         ref = load_reference()
-        t = (np.arange(K) + 0.5) * float(cfg['plant']['dt']) * 60.0
+        t = (np.arange(K) + 0.5) * float(cfg.plant.dt) * 60.0
         return np.interp(t, ref['t_s'][:-1], ref['reflux'])
     return np.full(K, float(spec))
 
 
-def initial_conditions(cfg: dict, batch: int) -> dict:
+def initial_conditions(cfg, batch: int) -> dict:
     """The batch's initial charge: rbd.* defaults, overridden by rbd.ic_schedule entries
     whose batch is <= batch (the last one counts, like the reactor's theta schedule)."""
-    r = cfg['rbd']
-    ic = {k: float(r[k]) for k in IC_KEYS}
-    for first, change in sorted(r['ic_schedule'].items()):
+    r = cfg.rbd
+    ic = {k: float(getattr(r, k)) for k in IC_KEYS}
+    for first, change in sorted(r.ic_schedule.items()):
         if int(first) <= batch:
-            ic = {k: float(r[k]) for k in IC_KEYS}
+            ic = {k: float(getattr(r, k)) for k in IC_KEYS}
             ic.update({k: float(v) for k, v in change.items()})
     return ic
 
@@ -55,14 +54,14 @@ class RbdPlant:
     nx = len(MEAS_NAMES)
     SCENARIO_KEYS = IC_KEYS
 
-    def __init__(self, cfg: dict):
+    def __init__(self, cfg):
         self.cfg = cfg
-        self.p = cfg['rbd']
+        self.p = cfg.rbd
         self.col = RbdColumn(self.p)
-        self.n_samples = n_samples(cfg)
-        self.dt = float(cfg['plant']['dt'])
+        self.n_samples = cfg.n_samples
+        self.dt = float(cfg.plant.dt)
         self.dt_s = self.dt * 60.0
-        self.seed = int(cfg['seed'])
+        self.seed = int(cfg.seed)
         self.reflux = reflux_profile(cfg)
         self.batch = None
         self.theta = float('nan')  # batch mean of the true theta (the ROS node logs it)
@@ -72,7 +71,7 @@ class RbdPlant:
     def _measure(self) -> Measurement:
         Y = self._Y[self.k]
         a = self.col.algebraic(Y)
-        T = Y[I_TR] + self.p['noise_std'] * self._noise[self.k]
+        T = Y[I_TR] + self.p.noise_std * self._noise[self.k]
         L_ref = self.reflux[min(self.k, self.n_samples - 1)]
         x = np.concatenate([[T, a['L_out'][0, -1], a['TT'][0, -1], a['V'][0],
                              a['L_ref'][0] if self.k < self.n_samples else L_ref],
@@ -91,8 +90,8 @@ class RbdPlant:
         self._noise = rng.standard_normal(K + 1)
         self._Y = np.full((K + 1, NY), np.nan)
         self._Y[0] = self.col.initial_state(ic['n_acid0'], ic['n_glycol0'], ic['T0'],
-                                            float(self.p['tray_weir']),
-                                            float(self.p['drum0']), ic['n_water0'])
+                                            float(self.p.tray_weir),
+                                            float(self.p.drum0), ic['n_water0'])
         self._u = np.full(K, np.nan)
         self._h = None
         self.theta = float('nan')
@@ -103,7 +102,7 @@ class RbdPlant:
         self.col.Q = one_finite_input(u, 'RBD input (heat flow, kW)')
         self.col.L_set = float(self.reflux[self.k])
         sol = solve_ivp(self.col.rhs, (0.0, self.dt_s), self._Y[self.k], method='BDF',
-                        vectorized=True, rtol=self.p['rtol'], atol=self.p['atol'],
+                        vectorized=True, rtol=self.p.rtol, atol=self.p.atol,
                         first_step=self._h)
         if not sol.success:
             raise RuntimeError(f'RBD integration failed at batch {self.batch} sample {self.k}: '

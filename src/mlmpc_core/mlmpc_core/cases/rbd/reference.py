@@ -19,7 +19,7 @@ def load_reference() -> dict:
         return {k: z[k].copy() for k in z.files}
 
 
-def reference_temperature(cfg: dict) -> np.ndarray:
+def reference_temperature(cfg) -> np.ndarray:
     """Reactor temperature reference at the sample times t_k = k dt, (K+1,) K."""
     from ...reference import sample_times
     ref = load_reference()

@@ -3,7 +3,7 @@
     dT/dt  = -theta (T - Tj) + d,   d = -(dHV/MCp) k0 exp(-E/R / (T + 273.15)) CA^2
     dCA/dt = -k0 exp(-E/R / (T + 273.15)) CA^2
 
-x = [T degC, CA mol/l], u = Tj degC, theta = UA/MCp (1/min), p = cfg['reactor'].
+x = [T degC, CA mol/l], u = Tj degC, theta = UA/MCp (1/min), p = cfg.reactor.
 Each sample is integrated with the input held (ZOH) by a stiff implicit method with the
 analytic Jacobian, at the tolerances of the config.
 """
@@ -14,7 +14,6 @@ import math
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from ...config import n_samples, theta_for_batch
 from ...data import Measurement
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
@@ -23,19 +22,19 @@ KELVIN = 273.15
 
 
 def _rate_constant(T, p):
-    return p['k0'] * np.exp(-p['E_R'] / (np.asarray(T, dtype=float) + KELVIN))
+    return p.k0 * np.exp(-p.E_R / (np.asarray(T, dtype=float) + KELVIN))
 
 
 def reaction_heat(T, CA, p: dict):
     """d = -(dHV/MCp) k0 exp(-E/R/(T+273.15)) CA^2 in K/min, element-wise over arrays."""
     CA = np.asarray(CA, dtype=float)
-    return -p['dHV_MCp'] * _rate_constant(T, p) * CA * CA
+    return -p.dHV_MCp * _rate_constant(T, p) * CA * CA
 
 
 def reactor_rhs(t, x, u, theta, p: dict) -> np.ndarray:
     T, CA = x[0], x[1]
     rate = _rate_constant(T, p) * CA * CA  # mol/(l min)
-    return np.array([-theta * (T - u) - p['dHV_MCp'] * rate, -rate])
+    return np.array([-theta * (T - u) - p.dHV_MCp * rate, -rate])
 
 
 def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
@@ -43,9 +42,9 @@ def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
     T, CA = x[0], x[1]
     kT = _rate_constant(T, p)
     tk = T + KELVIN
-    dr_dT = kT * CA * CA * p['E_R'] / (tk * tk)
+    dr_dT = kT * CA * CA * p.E_R / (tk * tk)
     dr_dCA = 2.0 * kT * CA
-    h = p['dHV_MCp']
+    h = p.dHV_MCp
     return np.array([[-theta - h * dr_dT, -h * dr_dCA],
                      [-dr_dT, -dr_dCA]])
 
@@ -53,7 +52,7 @@ def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
 def reactor_derivatives(theta: float, p: dict):
     """(x, u) -> (f, df/dx, df/du) of Eq. 15 in scalar Python (the exact-model bound's
     prediction integrates it several hundred times per sample)."""
-    k0, E_R, dHV = p['k0'], p['E_R'], p['dHV_MCp']
+    k0, E_R, dHV = p.k0, p.E_R, p.dHV_MCp
     f_u = (theta, 0.0)
 
     def derivatives(x, u):
@@ -73,13 +72,13 @@ class ReactorPlant:
 
     nx, ny, nu = 2, 1, 1
 
-    def __init__(self, cfg: dict, method: str | None = None):
+    def __init__(self, cfg, method: str | None = None):
         self.cfg = cfg
-        self.p = dict(cfg['reactor'])
-        self.n_samples = n_samples(cfg)
-        self.dt = float(cfg['plant']['dt'])
-        self.seed = int(cfg['seed'])
-        self.method = method or self.p['ode_method']
+        self.p = cfg.reactor
+        self.n_samples = cfg.n_samples
+        self.dt = float(cfg.plant.dt)
+        self.seed = int(cfg.seed)
+        self.method = method or self.p.ode_method
         self.batch = None
         self.k = 0
         self.theta = None
@@ -90,8 +89,8 @@ class ReactorPlant:
     def _measure(self) -> Measurement:
         x = self._x_true[self.k]
         n = self._noise[self.k]
-        T_meas = x[0] + self.p['noise_std'] * n[0]
-        CA_meas = x[1] + self.p['ca_noise_std'] * n[1]
+        T_meas = x[0] + self.p.noise_std * n[0]
+        CA_meas = x[1] + self.p.ca_noise_std * n[1]
         return Measurement(batch=self.batch, k=self.k, t=self.k * self.dt,
                            y=np.array([T_meas]), x=np.array([T_meas, CA_meas]))
 
@@ -104,13 +103,13 @@ class ReactorPlant:
         K = self.n_samples
         self.batch = batch
         self.k = 0
-        self.theta = float(scenario.get('theta', theta_for_batch(self.cfg, batch)))
+        self.theta = float(scenario.get('theta', self.cfg.theta_for_batch(batch)))
         # all noise of the batch drawn up front in one fixed order (row k: T, CA), so a
         # separate process with the same seed and batch sees exactly the same numbers
         rng = np.random.default_rng([self.seed, batch])
         self._noise = rng.standard_normal((K + 1, 2))
         self._x_true = np.full((K + 1, 2), np.nan)
-        self._x_true[0] = [scenario.get('T0', self.p['T0']), scenario.get('CA0', self.p['CA0'])]
+        self._x_true[0] = [scenario.get('T0', self.p.T0), scenario.get('CA0', self.p.CA0)]
         self._u = np.full(K, np.nan)
         return self._measure()
 
@@ -120,7 +119,7 @@ class ReactorPlant:
         p, theta = self.p, self.theta
         sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k], method=self.method,
                         jac=reactor_jacobian, args=(tj, theta, p),
-                        rtol=p['rtol'], atol=p['atol'])
+                        rtol=p.rtol, atol=p.atol)
         if not sol.success:
             raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
                                f'{self.k}: {sol.message}')
