@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.case_study import get_case
-from mlmpc_core.config import load_config, theta_for_batch
+from mlmpc_core.config import load_config
 from mlmpc_core.data import LpvModel
 from mlmpc_core.controllers.nmpc import NmpcController, step_sens
 from mlmpc_core.plants import make_plant

@@ -209,7 +209,7 @@ def test_config_refuses_unknown_parameters_and_methods():
     with pytest.raises(ConfigError, match='learner.method'):
         load_config(CONFIG, ['learner.method=m4'])
     # the generic exact-model bound applies: the case gives its model (exact_model)
-    assert load_config(CONFIG, ['learner.method=nmpc'])['learner']['method'] == 'nmpc'
+    assert load_config(CONFIG, ['learner.method=nmpc']).learner.method == 'nmpc'
 
 
 def test_method1_learns_in_one_batch_and_reaches_the_bound(offline_m1, bounds):

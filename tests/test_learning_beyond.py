@@ -45,8 +45,8 @@ def test_defaults_are_off_and_bad_values_are_refused_by_name():
     for method in ('ilc', 'nmpc'):
         with pytest.raises(ConfigError, match='online_adaptation.*' + method):
             load_config(None, [f'learner.method={method}', *ON])
-    assert load_config(None, ['learner.warm_start={dir: /a, batch: 3}'])['learner'][
-        'warm_start'] == {'dir': '/a', 'batch': 3}
+    assert load_config(None, ['learner.warm_start={dir: /a, batch: 3}']).learner.warm_start \
+        == {'dir': '/a', 'batch': 3}
 
 
 # --- the filter on its own --------------------------------------------------------------------
@@ -179,7 +179,7 @@ def _fake_source(folder: Path, *sets) -> Path:
     """A folder with only a summary whose config says `sets` (enough to be refused)."""
     folder.mkdir()
     cfg = load_config(None, list(sets))
-    (folder / 'summary.json').write_text(json.dumps({'config': cfg, 'batches': []},
+    (folder / 'summary.json').write_text(json.dumps({'config': cfg.to_dict(), 'batches': []},
                                                     default=str))
     return folder
 

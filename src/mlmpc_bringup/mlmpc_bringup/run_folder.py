@@ -119,7 +119,7 @@ class RunPlan:
         return self.mode in ('resume', 'complete')
 
 
-def plan_run(out_dir, given_cfg: dict | None, *, resume: bool = False,
+def plan_run(out_dir, given_cfg, *, resume: bool = False,
              force: bool = False) -> RunPlan:
     """Decide how to use `out_dir`. given_cfg: the config of the command line (file and
     --set), None when the command gave neither (resume then uses the folder's)."""
@@ -149,7 +149,7 @@ def plan_run(out_dir, given_cfg: dict | None, *, resume: bool = False,
     except ConfigError as exc:
         raise RunFolderError(f'--resume: the folder\'s {CONFIG} is not usable: {exc}') from None
     if given_cfg is not None:
-        diff = config_diff(folder_cfg, given_cfg)
+        diff = config_diff(folder_cfg.to_dict(), given_cfg.to_dict())
         if diff:
             raise RunFolderError(
                 f'--resume: the config given differs from {config_file}:\n  '

@@ -92,7 +92,7 @@ class ReactorCase(CaseStudy):
     def scenario(self, cfg, rng: np.random.Generator) -> dict:
         """A unit's jacket: theta of batch 1 within +-10 % of the fleet's, fouled to
         50-70 % of it from a batch among 4..8; its initial CA within +-5 %."""
-        theta1 = self.cfg.theta_for_batch(1) * float(rng.uniform(0.9, 1.1))
+        theta1 = self.theta_for_batch(cfg, 1) * float(rng.uniform(0.9, 1.1))
         fouled_from = int(rng.integers(4, 9))
         fouled = theta1 * float(rng.uniform(0.5, 0.7))
         ca0 = float(cfg.reactor.CA0) * float(rng.uniform(0.95, 1.05))
@@ -101,7 +101,7 @@ class ReactorCase(CaseStudy):
 
     def scenario_features(self, cfg, batch: int) -> dict:
         """The jacket's theta in that batch and the initial concentration."""
-        return {'theta': self.cfg.theta_for_batch(batch), 'CA0': float(cfg.reactor.CA0)}
+        return {'theta': self.theta_for_batch(cfg, batch), 'CA0': float(cfg.reactor.CA0)}
 
     def constitutive_disturbance(self, cfg, x: np.ndarray) -> np.ndarray:
         """The reaction heat (Eq. 17) at the measured [T, CA]."""
@@ -112,7 +112,7 @@ class ReactorCase(CaseStudy):
         from ...controllers.nmpc import ExactModel
         p = cfg.reactor
         return ExactModel(nx=2, derivatives=reactor_derivatives(
-                              self.cfg.theta_for_batch(batch), p),
+                              self.theta_for_batch(cfg, batch), p),
                           x0=(float(p.T0), float(p.CA0)))
 
     def theta_for_batch(self, cfg, batch: int) -> float:
