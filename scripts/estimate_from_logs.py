@@ -17,7 +17,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))
 
-from mlmpc_core.config import METHODS, ConfigError, load_config  # noqa: E402
+from mlmpc_core.config import ConfigError, load_config  # noqa: E402
+from mlmpc_core.methods import METHODS  # noqa: E402
 
 
 def push(model, method: str, timeout_s: float) -> int:
