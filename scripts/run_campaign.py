@@ -88,8 +88,9 @@ def run_fleet(ap, args, deployment) -> int:
     """--fleet N, or a deployment file's fleet section: every unit in <out>/unit_NN."""
     from dataclasses import replace
 
+    from mlmpc_bringup.deployment import FleetSpec
     from mlmpc_bringup.fleet_campaign import (
-        FleetSpec, plan_folders, run_fleet_offline, run_fleet_ros, summarise, write_plan)
+        plan_folders, run_fleet_offline, run_fleet_ros, summarise, write_plan)
     from mlmpc_core.fleet import plan_fleet
     if args.key_file or args.hmi:
         ap.error('a fleet makes a key per unit and has no operator screen: --key-file and '

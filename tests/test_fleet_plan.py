@@ -11,7 +11,7 @@ import pytest
 import yaml
 
 from mlmpc_bringup.deployment import DeploymentError, parse
-from mlmpc_bringup.fleet_campaign import parse_fleet
+from mlmpc_bringup.deployment import parse_fleet
 from mlmpc_bringup.layout import layout, sample_phases
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError

@@ -7,7 +7,7 @@
     discovery: multicast   # multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) or
                            # static (ROS_STATIC_PEERS: every host's address)
 
-    fleet:                 # optional: a fleet of batch units (fleet_campaign.parse_fleet)
+    fleet:                 # optional: a fleet of batch units (parse_fleet)
       units: 4
 
 Every node of the graph is placed exactly once (a fleet's nodes go where their role
@@ -25,8 +25,6 @@ from pathlib import Path
 
 import yaml
 
-from .fleet_campaign import FleetSpec, parse_fleet
-
 LAUNCHER_HOST = 'launcher'
 DISCOVERY = ('multicast', 'static')
 _HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,19}$')
@@ -34,6 +32,59 @@ _HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,19}$')
 
 class DeploymentError(ValueError):
     pass
+
+
+@dataclass(frozen=True)
+class FleetSpec:
+    """The fleet section of a deployment file, or --fleet N on the command line."""
+    units: int
+    seed: int = 0
+    draw: bool = True  # each unit's seed and plant scenario drawn from `seed`
+    nodes_per_process: int = 8
+    per_unit: dict | None = None  # unit name -> {dotted config key: value}
+    warm_start: str | None = None  # a unit's or an earlier fleet's folder to start from
+
+
+FLEET_KEYS = ('units', 'seed', 'draw', 'nodes_per_process', 'unit_config', 'warm_start')
+LEAST = {'units': 1, 'seed': 0, 'nodes_per_process': 1}  # the integer keys' least values
+
+
+def parse_fleet(doc) -> FleetSpec:
+    """The `fleet:` section of a deployment file; ValueError says what is wrong.
+
+        fleet:
+          units: 4              # unit_01 .. unit_04
+          seed: 0               # draws each unit's seed and plant scenario
+          draw: true            # false: the units differ only by unit_config
+          nodes_per_process: 8  # nodes of one role that share a process (executor)
+          unit_config:          # per unit, dotted config keys, applied last
+            unit_02: {seed: 11, reactor.theta_schedule: {1: 0.08, 6: 0.05}}
+          warm_start: runs/fleet_a  # every unit starts from the closest unit of that
+                                    # fleet (or from that unit, given a unit's folder)
+    """
+    if not isinstance(doc, dict):
+        raise ValueError('fleet: a mapping with the key units')
+    unknown = sorted(set(doc) - set(FLEET_KEYS))
+    if unknown:
+        raise ValueError(f"fleet: unknown key(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(FLEET_KEYS)}")
+    for key, low in LEAST.items():
+        if key not in doc and key != 'units':  # units has no default
+            continue
+        value = doc.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+            raise ValueError(f'fleet.{key} must be an integer >= {low}, got {value!r}')
+    if not isinstance(doc.get('draw', True), bool):
+        raise ValueError('fleet.draw must be true or false')
+    per_unit = doc.get('unit_config') or {}
+    if not isinstance(per_unit, dict) or not all(isinstance(v, dict) for v in per_unit.values()):
+        raise ValueError('fleet.unit_config maps a unit name to {config key: value}')
+    warm = doc.get('warm_start')
+    if warm is not None and (not isinstance(warm, str) or not warm):
+        raise ValueError('fleet.warm_start is a folder: a unit of an earlier fleet, or the '
+                         'fleet (then each unit starts from the closest of its units)')
+    given = {k: doc[k] for k in ('seed', 'draw', 'nodes_per_process', 'warm_start') if k in doc}
+    return FleetSpec(units=doc['units'], per_unit=per_unit, **given)
 
 
 @dataclass(frozen=True)

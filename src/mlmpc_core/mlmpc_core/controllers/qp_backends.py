@@ -31,9 +31,8 @@ class OsqpBackend:
     def setup(self, P, q, A, l, u, **_dense):
         self.prob = osqp.OSQP()
         self.prob.setup(P, q, A, l, u, **self.settings)
-        # the extension object behind osqp.OSQP takes the same arrays as its update/solve
-        # without the wrapper's per-call copies, derivative cache and result namespace
-        # (~35 us a sample); the wrapper stays the path if a release drops the attribute
+        # private: osqp 1.1.3 has no public update/solve without its wrapper's copies
+        # (osqp.interface.OSQP.update/.solve, ~35 us a sample); None: the wrapper is used
         self._ext = getattr(self.prob, '_solver', None)
 
     def solve(self, q, l, u, Px=None, Ax=None, **_dense):
