@@ -36,7 +36,7 @@ def main(argv=None) -> int:
         return 2
     from mlmpc_core.campaign import run_offline
     from mlmpc_core.figures import compare_methods
-    from mlmpc_core.summary import _atomic_write_bytes
+    from mlmpc_core.atomic import write_bytes
 
     out = Path(args.out)
     dirs, table = {}, {}
@@ -49,7 +49,7 @@ def main(argv=None) -> int:
               ' '.join(f'{v:7.3f}' for v in table[m]), flush=True)
     compare_methods(dirs, out / 'error_norm_all.png')
     text = json.dumps({'error_norm': table, 'overrides': overrides}, indent=1).encode()
-    _atomic_write_bytes(out / 'comparison.json', lambda fh: fh.write(text))
+    write_bytes(out / 'comparison.json', text)
     print(f"wrote {out / 'error_norm_all.png'} and {out / 'comparison.json'}")
     return 0
 

@@ -29,6 +29,7 @@ from ament_index_python.packages import get_package_share_directory
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from mlmpc_core.atomic import write_json
 from mlmpc_core.summary import load_campaign
 from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_ros import names, qos
@@ -44,7 +45,7 @@ from .nodes import GRAPH, executable
 from .placement import Placement
 from .processes import ChildCrashed, Children  # noqa: F401  (ChildCrashed: for callers)
 from .respawn import GiveUp, RestartPolicy
-from .run_folder import Campaign, plan_run, prepare, write_config, write_json  # noqa: F401
+from .run_folder import Campaign, plan_run, prepare, write_config  # noqa: F401
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 BACKOFF_S = (0.5, 1.0, 2.0)

@@ -15,12 +15,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from mlmpc_core.atomic import write_json
 from mlmpc_core.fleet import FLEET_FIGURE, FLEET_FILE, FLEET_SUMMARY, fleet_summary, plot_fleet
 from mlmpc_core.summary import load_campaign
 
 from .deployment import FleetSpec
 from .layout import sample_phases
-from .run_folder import RunFolderError, plan_run, prepare, remove_campaign, write_json
+from .run_folder import RunFolderError, plan_run, prepare, remove_campaign
 
 
 def plan_folders(plans, out: Path, *, resume: bool, force: bool) -> dict:

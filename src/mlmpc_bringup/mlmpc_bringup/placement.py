@@ -7,9 +7,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from mlmpc_core.atomic import write_json
+
 from .deployment import LAUNCHER_HOST, Deployment
 from .hosts import Hosts, enter
-from .run_folder import write_json
 
 
 class Placement:

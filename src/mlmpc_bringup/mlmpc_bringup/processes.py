@@ -7,14 +7,14 @@ sends it SIGTERM (Linux parent-death signal), which every node handles like SIGI
 from __future__ import annotations
 
 import ctypes
-import json
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
+
+from mlmpc_core.atomic import write_json
 
 from .hosts import enter
 
@@ -145,12 +145,8 @@ class Children:
     def _write_pids(self) -> None:
         if self.pids_file is None:
             return
-        doc = json.dumps({name: proc.pid for name, proc in self.procs.items()})
-        # renamed into place: a reader never sees half a file
-        fd, tmp = tempfile.mkstemp(dir=self.pids_file.parent, prefix='.pids.', suffix='.tmp')
-        with os.fdopen(fd, 'w') as fh:
-            fh.write(doc)
-        os.replace(tmp, self.pids_file)
+        write_json(self.pids_file, {name: proc.pid for name, proc in self.procs.items()},
+                   indent=None)
 
     def __enter__(self):
         return self

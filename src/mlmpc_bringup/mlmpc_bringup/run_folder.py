@@ -8,9 +8,7 @@ so the offline mode and the unit tests share it with the launcher.
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 import uuid
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -18,6 +16,7 @@ from pathlib import Path
 
 import yaml
 
+from mlmpc_core.atomic import write_json
 from mlmpc_core.config import ConfigError, load_config
 from mlmpc_ros.auth import KEY_FILE, AuthError, create_key_file, load_key
 
@@ -180,20 +179,6 @@ def check_key_file(path) -> Path:
     except AuthError as exc:
         raise RunFolderError(f'--key-file: {exc}') from None
     return path
-
-
-def write_json(path: Path, doc) -> None:
-    """Atomically (temporary name, then rename): a reader never sees half a file."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'w') as fh:
-            json.dump(doc, fh, indent=1)
-            fh.write('\n')
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def new_campaign(out_dir, key_file=None) -> Campaign:

@@ -18,6 +18,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .atomic import write_atomic  # noqa: E402
 from .summary import load_campaign  # noqa: E402
 
 
@@ -31,11 +32,8 @@ def _selected(batches: list[int], chosen=None) -> list[int]:
 
 def save(fig, path: Path) -> Path:
     """Write the figure to `path` as PNG (atomically) and close it."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f'.{path.name}.tmp.png')
-    fig.savefig(tmp, dpi=110)
+    write_atomic(path, lambda fh: fig.savefig(fh, dpi=110, format='png'))
     plt.close(fig)
-    tmp.replace(path)  # atomic, like the JSON
     return path
 
 

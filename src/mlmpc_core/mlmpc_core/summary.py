@@ -1,18 +1,17 @@
 """Campaign outputs: `summary.json` (one entry per batch) and `trajectories/batch_NNN.npz`.
 
-Every file is written to a temporary name in the same folder and then `os.replace`d,
-so a crash leaves either the previous complete file or the new one, never half a file.
+Every file is written atomically (atomic.py), so a crash leaves either the previous
+complete file or the new one, never half a file.
 """
 from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .atomic import write_atomic, write_bytes
 from .data import BatchData, ControlResult, LpvModel
 from .trajectory_stats import median_p99
 
@@ -83,28 +82,12 @@ def jsonable(obj):
     return obj
 
 
-def _atomic_write_bytes(path: Path, writer) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
-    try:
-        with os.fdopen(fd, 'wb') as fh:
-            writer(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def write_summary(out_dir, cfg: dict, method: str, entries: list[dict], extra: dict | None = None):
     doc = {'method': method, 'config': jsonable(cfg), 'batches': jsonable(entries)}
     if extra:
         doc.update(jsonable(extra))
     text = json.dumps(doc, indent=1, allow_nan=False).encode()
-    _atomic_write_bytes(Path(out_dir) / SUMMARY, lambda fh: fh.write(text))
+    write_bytes(Path(out_dir) / SUMMARY, text)
 
 
 def trajectory_path(out_dir, batch: int) -> Path:
@@ -141,7 +124,7 @@ def write_trajectory(out_dir, data: BatchData, model: LpvModel, results: list[Co
         for name, value in (truth.get('arrays') or {}).items():  # RBD: the plant's own terms
             arrays[f'true_{name}'] = np.asarray(value, float)
     path = trajectory_path(out_dir, data.batch)
-    _atomic_write_bytes(path, lambda fh: np.savez_compressed(fh, **arrays))
+    write_atomic(path, lambda fh: np.savez_compressed(fh, **arrays))
     return path
 
 
