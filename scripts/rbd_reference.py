@@ -17,7 +17,7 @@ the optimum (so it is reachable by the plant), the reflux profile is the optimal
 the optimal Q is stored for comparison. Search: Powell (derivative-free), then
 L-BFGS-B with forward-difference gradients (step 2e-3 of the box) from Powell's point.
 
-    .venv/bin/python scripts/rbd_reference.py [--maxfev 300] [--lbfgs-iter 15]
+    source scripts/env.sh; python scripts/rbd_reference.py [--maxfev 300] [--lbfgs-iter 15]
 """
 import argparse
 import sys
@@ -28,11 +28,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))
+from mlmpc_core.cases.rbd.column import I_ND, I_NR, I_TR, RbdColumn
+from mlmpc_core.config import load_config
 
-from mlmpc_core.config import load_config  # noqa: E402
-from mlmpc_core.cases.rbd.column import I_ND, I_NR, I_TR, RbdColumn  # noqa: E402
+REPO = Path(__file__).resolve().parents[1]
 
 OUT = REPO / 'src' / 'mlmpc_core' / 'mlmpc_core' / 'cases' / 'rbd' / 'data' / 'rbd_reference.npz'
 N_INT = 6

@@ -172,14 +172,14 @@ def test_run_campaign_script(tmp_path):
     assert [e['theta_hat'] for e in here] == [e['theta_hat'] for e in doc['batches']]
 
 
-def test_ros_mode_without_workspace_exits_2(tmp_path):
-    """Without the built workspace on PYTHONPATH, ROS mode says what to do and exits 2."""
+def test_without_workspace_exits_2(tmp_path):
+    """Without the built workspace on PYTHONPATH, the launcher says what to do and exits 2."""
     env = {k: v for k, v in os.environ.items() if k not in ('PYTHONPATH', 'AMENT_PREFIX_PATH')}
     proc = subprocess.run([sys.executable, str(REPO / 'scripts' / 'run_campaign.py'),
                            '--set', 'batches=1', '--out', str(tmp_path / 'o')],
                           capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert 'ROS mode needs the built workspace: run scripts/setup.sh' in proc.stderr
+    assert 'is not installed: run scripts/setup.sh and source scripts/env.sh' in proc.stderr
 
 
 def test_compare_methods_script(tmp_path):

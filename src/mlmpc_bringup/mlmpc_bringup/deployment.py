@@ -1,4 +1,4 @@
-"""The deployment file: which node runs on which host (`run_campaign.py --deployment FILE`).
+"""The deployment file: which node runs on which host (`mlmpc-campaign --deployment FILE`).
 
     hosts:                 # host name -> the nodes it runs
       field: [plant]

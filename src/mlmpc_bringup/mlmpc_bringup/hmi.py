@@ -1,4 +1,4 @@
-"""The operator screen (mlmpc_hmi) as the launcher's fourth child: `run_campaign.py --hmi`.
+"""The operator screen (mlmpc_hmi) as the launcher's fourth child: `mlmpc-campaign --hmi`.
 
 It is started with the graph and ended with it, and it is not part of the campaign's
 success: its death never fails the campaign and is not a fault of any batch (no

@@ -8,7 +8,7 @@ a node silent for more than `stale_after_s` is shown down). It never publishes a
 or calls a service, and the page can only read. Finished batches come from `out_dir`
 (batch_NNN.mcap and summary.json), so a screen started late, or restarted, shows them too.
 
-Run it with the campaign (`run_campaign.py --hmi`) or on its own against a running graph
+Run it with the campaign (`mlmpc-campaign --hmi`) or on its own against a running graph
 or a replay:
 
     ros2_ws/install/mlmpc_hmi/lib/mlmpc_hmi/hmi_node --ros-args \\

@@ -7,7 +7,7 @@ timeout). Measured per sample of the graph: docs/BENCHMARKS.md, "Per-sample cost
 graph". Same callbacks, in the same order per entity, on the node's one thread.
 
 MLMPC_EXECUTOR=single (environment) picks SingleThreadedExecutor instead, e.g. to measure
-the two side by side (scripts/profile_graph.py --env MLMPC_EXECUTOR=single).
+the two side by side (mlmpc-profile-graph --env MLMPC_EXECUTOR=single).
 """
 from __future__ import annotations
 

@@ -1,30 +1,27 @@
-#!/usr/bin/env python3
-"""Wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
+"""mlmpc-benchmark-rbd: wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
 the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample).
 
-    .venv/bin/python scripts/benchmark_rbd.py [--repeat 3]
+    mlmpc-benchmark-rbd [--repeat 3]
 """
 import argparse
 import os
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))
+from mlmpc_core.cases.rbd.reference import load_reference
+from mlmpc_core.config import load_config
+from mlmpc_core.plants import make_plant
 
-from mlmpc_core.config import load_config  # noqa: E402
-from mlmpc_core.plants import make_plant  # noqa: E402
-from mlmpc_core.cases.rbd.reference import load_reference  # noqa: E402
+from .common import checkout
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument('--repeat', type=int, default=3)
     args = ap.parse_args(argv)
-    cfg = load_config(REPO / 'config' / 'rbd_m1.yaml')
+    cfg = load_config(checkout() / 'config' / 'rbd_m1.yaml')
     plant = make_plant(cfg)
     ref = load_reference()
     walls, nfevs = [], []

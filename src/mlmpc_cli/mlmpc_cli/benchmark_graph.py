@@ -1,16 +1,15 @@
-#!/usr/bin/env python3
-"""Benchmark of the node graph: the default reactor campaign (10 x 400 samples, Method 1)
+"""mlmpc-benchmark-graph: the node graph: the default reactor campaign (10 x 400 samples, Method 1)
 through plant, MPC and learner in three processes, lockstep timing.
 
 Prints wall time, real-time factor (sim time / wall time) and the loop latency
 (measurement published -> input received, measured by the plant) over every sample of
 the campaign, read back from the batch logs' END events. Needs `source scripts/env.sh`.
 
-    python scripts/benchmark_graph.py [--runs 3] [--set key=value ...] [--deployment FILE]
+    mlmpc-benchmark-graph [--runs 3] [--set key=value ...] [--deployment FILE]
 
 With --deployment, each run is done twice, on one host and on the deployment's hosts
 (docs/DEPLOYMENT.md; root), one after the other, and the medians are compared. Each
-campaign is a `run_campaign.py` process of its own, as a user runs it (a process that
+campaign is a `mlmpc-campaign` process of its own, as a user runs it (a process that
 has used DDS cannot move its participant to another host).
 """
 import argparse
@@ -31,7 +30,8 @@ from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_ros import names
 
-REPO = Path(__file__).resolve().parents[1]
+from .common import CAMPAIGN, checkout
+
 
 
 def batch_timings(out: Path):
@@ -53,9 +53,9 @@ def latencies_from_logs(out: Path) -> np.ndarray:
 
 
 def run_campaign(out: Path, sets, options) -> float:
-    """The default campaign through run_campaign.py; its graph wall time (s)."""
-    argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
-            '--force', '--config', str(REPO / 'config' / 'reactor_default.yaml'),
+    """The default campaign through mlmpc-campaign; its graph wall time (s)."""
+    argv = [*CAMPAIGN, '--out', str(out),
+            '--force', '--config', str(checkout() / 'config' / 'reactor_default.yaml'),
             '--set', 'output.figures=false', *[a for s in sets for a in ('--set', s)],
             *options]
     proc = subprocess.run(argv, capture_output=True, text=True)
@@ -65,14 +65,14 @@ def run_campaign(out: Path, sets, options) -> float:
     return float(found.group(1))
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--runs', type=int, default=3)
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     ap.add_argument('--deployment', metavar='FILE', help='also run on these hosts')
-    args = ap.parse_args()
-    cfg = load_config(REPO / 'config' / 'reactor_default.yaml',
+    args = ap.parse_args(argv)
+    cfg = load_config(checkout() / 'config' / 'reactor_default.yaml',
                       ['output.figures=false', *args.set])
     sim_s = cfg['batches'] * cfg['plant']['batch_minutes'] * 60.0
     placements = {'one host': []}

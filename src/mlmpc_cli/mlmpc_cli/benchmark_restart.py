@@ -1,9 +1,7 @@
-#!/usr/bin/env python3
-"""Time from a node's death to its replacement being back in the loop (docs/RELIABILITY.md).
+"""mlmpc-benchmark-restart: time from a node's death to its replacement being back in the loop (docs/RELIABILITY.md).
 
-    source scripts/env.sh
-    python scripts/benchmark_restart.py [--runs 5] [--nodes mpc plant learner]
-                                        [--param plant.input_timeout_s=1.0 ...]
+    mlmpc-benchmark-restart [--runs 5] [--nodes mpc plant learner]
+                            [--param plant.input_timeout_s=1.0 ...]
 
 For each node, `--runs` short lockstep campaigns (8 min = 40 samples per batch) through
 the real launcher (with respawn, its default policy); in each, the node is sent SIGKILL
@@ -36,9 +34,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'tests'))
-sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_core'))
+from .common import test_module
 
 BATCHES = 8
 MIN_BATCH, MIN_SAMPLE = 3, 5  # early in the batch: what this process hears may lag
@@ -69,7 +65,9 @@ class CampaignFailure(RuntimeError):
 
 def one_run(node: str, out: Path, params: dict, watcher) -> dict:
     from mlmpc_learner.bag import read_batch_log
-    from support.faults import Campaign, campaign_id, summary_entries
+    faults = test_module('support/faults.py', 'support.faults')
+    Campaign, campaign_id, summary_entries = (faults.Campaign, faults.campaign_id,
+                                              faults.summary_entries)
     run = Campaign(out, '--max-restarts', '3', batches=BATCHES, params=params)
     try:
         run.wait_for_nodes()
@@ -119,7 +117,7 @@ def median(rows, key) -> float:
     return statistics.median(r[key] for r in rows)
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--runs', type=int, default=5)
@@ -128,7 +126,7 @@ def main() -> int:
     ap.add_argument('--param', action='append', default=[], metavar='NODE.NAME=VALUE',
                     help='a node parameter for every run, e.g. plant.input_timeout_s=1.0')
     ap.add_argument('--keep', metavar='DIR', help='keep the run folders here')
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     params: dict = {}
     for spec in args.param:
         key, _, value = spec.partition('=')
@@ -138,7 +136,7 @@ def main() -> int:
         from domain_coordinator import domain_id
         ctx = domain_id()
         os.environ['ROS_DOMAIN_ID'] = str(ctx.__enter__())
-    from support.faults import Watcher
+    Watcher = test_module('support/faults.py', 'support.faults').Watcher
     base = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix='restart_bench_'))
     print(f'benchmark_restart: {args.runs} runs per node, {BATCHES} batches of 40 samples, '
           f'lockstep; node params {params or "(defaults)"}; ROS_DOMAIN_ID '

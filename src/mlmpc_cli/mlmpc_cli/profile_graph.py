@@ -1,7 +1,6 @@
-#!/usr/bin/env python3
-"""Per-sample CPU cost of the node graph, per process (a benchmark, not a test).
+"""mlmpc-profile-graph: per-sample CPU cost of the node graph, per process (a benchmark, not a test).
 
-Runs campaigns through `run_campaign.py` (launcher + plant, MPC, learner processes) and
+Runs campaigns through `mlmpc-campaign` (launcher + plant, MPC, learner processes) and
 samples every process's CPU time (user + sys, /proc/<pid>/stat) every --poll seconds. The
 steady part of a campaign is the window from the moment the learner opens batch 1's log
 (batch_001.mcap.tmp: the model push, just before the start) to the moment the last
@@ -10,10 +9,10 @@ sample, with what happens between batches (estimate, logs, pushes) spread over t
 Start-up (imports, discovery, lifecycle) and shutdown are reported apart. Needs
 `source scripts/env.sh`.
 
-    python scripts/profile_graph.py                        # lockstep and realtime, 1 run each
-    python scripts/profile_graph.py --timing lockstep --runs 3
-    python scripts/profile_graph.py --profile /tmp/prof    # also cProfile each node
-    python scripts/profile_graph.py --before dae7a8d --runs 3   # against an older revision
+    mlmpc-profile-graph                        # lockstep and realtime, 1 run each
+    mlmpc-profile-graph --timing lockstep --runs 3
+    mlmpc-profile-graph --profile /tmp/prof    # also cProfile each node
+    mlmpc-profile-graph --before dae7a8d --runs 3   # against an older revision
 
 --profile DIR: each node runs under cProfile (a sitecustomize hook put first on
 PYTHONPATH, enabled by MLMPC_PROFILE_DIR; nothing in the nodes changes), its stats go to
@@ -39,7 +38,8 @@ import tempfile
 import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+from .common import CAMPAIGN, checkout
+
 TICK = os.sysconf('SC_CLK_TCK')
 NODES = ('plant_node', 'mpc_node', 'learner_node')
 
@@ -192,7 +192,7 @@ def run_one(args, timing: str, out: Path, env: dict, tag: str) -> dict:
     elif args.batch_minutes:
         sets.append(f'plant.batch_minutes={args.batch_minutes:g}')
     sets += args.set
-    argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
+    argv = [*CAMPAIGN, '--out', str(out),
             '--force', *[a for s in sets for a in ('--set', s)], *options]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.monotonic()
@@ -299,7 +299,7 @@ def ratios(rows: list[dict]) -> list[str]:
 def export_before(rev: str, dest: Path) -> str:
     """The node packages of git revision `rev` in `dest`; their PYTHONPATH entries."""
     pkgs = ('mlmpc_ros', 'mlmpc_plant', 'mlmpc_controller', 'mlmpc_learner')
-    archive = subprocess.run(['git', '-C', str(REPO), 'archive', rev,
+    archive = subprocess.run(['git', '-C', str(checkout()), 'archive', rev,
                               *[f'src/{p}/{p}' for p in pkgs]],
                              check=True, capture_output=True).stdout
     subprocess.run(['tar', '-x', '-C', str(dest)], input=archive, check=True)
@@ -315,7 +315,7 @@ def print_profile(prof_dir: Path, tag: str, top: int) -> None:
         st.sort_stats('cumulative').print_stats(top)
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--timing', choices=('lockstep', 'realtime', 'both'), default='both')
@@ -343,7 +343,7 @@ def main() -> int:
                     help='also run the nodes as of git revision REV (its mlmpc_ros, '
                          'mlmpc_plant, mlmpc_controller and mlmpc_learner first on '
                          'PYTHONPATH), interleaved with this tree, and print the ratios')
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
 
     env = dict(os.environ)
     for item in args.env:

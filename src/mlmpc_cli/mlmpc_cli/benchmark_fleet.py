@@ -1,7 +1,6 @@
-#!/usr/bin/env python3
-"""How the graph scales with the number of batch units (a benchmark, not a test).
+"""mlmpc-benchmark-fleet: how the graph scales with the number of batch units (a benchmark, not a test).
 
-Each run is a `run_campaign.py --fleet N` process of its own, as a user runs it:
+Each run is a `mlmpc-campaign --fleet N` process of its own, as a user runs it:
 
 - lockstep: N units as fast as the machine goes. Prints the total samples per second,
   each unit's real-time factor (sim time / wall time of its batch), the loop latency
@@ -13,10 +12,10 @@ Each run is a `run_campaign.py --fleet N` process of its own, as a user runs it:
 - offline: the same fleet without ROS (the batch loop in one process), the lower bound
   on what a unit costs.
 
-    python scripts/benchmark_fleet.py --mode lockstep --units 1 2 4 8 16
-    python scripts/benchmark_fleet.py --mode realtime --units 8 16 32 64 \\
+    mlmpc-benchmark-fleet --mode lockstep --units 1 2 4 8 16
+    mlmpc-benchmark-fleet --mode realtime --units 8 16 32 64 \\
         --deployment config/deployments/three_hosts.yaml
-    python scripts/benchmark_fleet.py --mode offline --units 1 4 16
+    mlmpc-benchmark-fleet --mode offline --units 1 4 16
 
 CPU is read from /proc/<pid>/stat of each process of the run (pids.json) every
 --poll-s; what counts is the CPU used between the first batch START and the last END
@@ -37,15 +36,16 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark_graph import batch_timings  # this folder's scripts (sys.path[0])
 from mlmpc_core.config import load_config, n_samples
-from profile_graph import cpu_seconds
 
-REPO = Path(__file__).resolve().parents[1]
+from .benchmark_graph import batch_timings
+from .common import CAMPAIGN
+from .profile_graph import cpu_seconds
+
 def run_fleet(n: int, args, timing: str, options=()) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'fleet'
-        argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
+        argv = [*CAMPAIGN, '--out', str(out),
                 '--fleet', str(n), '--nodes-per-process', str(args.nodes_per_process),
                 '--set', f'batches={args.batches}', '--set', 'output.figures=false',
                 *[a for s in args.set for a in ('--set', s)], *options]
@@ -110,7 +110,7 @@ def per_sample_ms(res: dict, k: int, batches: int, nodes_per_process: int) -> di
     return out
 
 
-def main() -> int:
+def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--mode', choices=('lockstep', 'realtime', 'offline'), required=True)
@@ -122,7 +122,7 @@ def main() -> int:
     ap.add_argument('--deployment', metavar='FILE', help='run the fleet on these hosts')
     ap.add_argument('--poll-s', type=float, default=0.2)
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     cfg = load_config(None, [f'batches={args.batches}', *args.set])
     k = n_samples(cfg)
     options = ['--deployment', args.deployment] if args.deployment else []

@@ -1,5 +1,4 @@
-#!/usr/bin/env python3
-"""Benchmark of the ML-MPC controller per sample: MlMpc.compute with OSQP and with DAQP, and
+"""mlmpc-benchmark-qp: the ML-MPC controller per sample: MlMpc.compute with OSQP and with DAQP, and
 the dense per-sample rebuild it replaced, all on the same QPs of one closed-loop run.
 
 Closed-loop batches of MlMpc (OSQP) on the reactor: batch 1 with the paper's initial model
@@ -13,8 +12,7 @@ integration left as often as the others):
 `dense` and `osqp` hand OSQP the same numbers, so their inputs must be identical (checked).
 With --fresh, also osqp.OSQP() + setup + solve of the same QP at every sample.
 
-    source scripts/env.sh   # the installed packages
-    python scripts/benchmark_qp.py [--batches 3] [--time-varying] [--fresh] [--set k=v ...]
+    mlmpc-benchmark-qp [--batches 3] [--time-varying] [--fresh] [--set k=v ...]
 """
 import argparse
 import sys
@@ -97,7 +95,7 @@ def _stats(values):
     return float(np.median(v)), float(np.percentile(v, 99))
 
 
-def main():
+def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--batches', type=int, default=3)
     ap.add_argument('--set', action='append', default=[], metavar='key=value')
@@ -106,7 +104,7 @@ def main():
                          'P changes every sample, so OSQP refactorises every sample')
     ap.add_argument('--fresh', action='store_true',
                     help='also time a fresh OSQP setup + solve of each QP')
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     cfg = load_config(None, args.set + ['mpc.solver=osqp'])
     cfg_daqp = load_config(None, args.set + ['mpc.solver=daqp'])
     K = n_samples(cfg)

@@ -1,9 +1,8 @@
-#!/usr/bin/env python3
-"""Warm start and within-batch adaptation, measured: the tables of docs/LEARNING.md and
+"""mlmpc-compare-learning: warm start and within-batch adaptation, measured: the tables of docs/LEARNING.md and
 the figure error_norm per batch for cold, warm-started, batch-to-batch only and
 within-batch.
 
-    compare_learning.py --out out/learning [--seeds 0 1 2 3 4] [--jobs 2] [--parts ...]
+    mlmpc-compare-learning --out out/learning [--seeds 0 1 2 3 4] [--jobs 2] [--parts ...]
 
 Parts (default all): warm, within, noise03, claims, rbd, qpcost, figure. Every campaign
 is an offline run (run_offline) of the default reactor unless said otherwise; results
@@ -34,13 +33,11 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / 'src' / 'mlmpc_core'))
+from .common import checkout, test_module
 
 NF = ('reactor.noise_std=0', 'reactor.ca_noise_std=0')
 ON = ('mpc.online_adaptation=true',)
 B_PLANT = ('reactor.theta_schedule={1: 0.07}',)
-RBD = str(REPO / 'config' / 'rbd_m1.yaml')
 RBD_B = ('batches=2', 'seed=5', 'rbd.ic_schedule={}', 'rbd.n_acid0=22.0',
          'rbd.n_glycol0=22.0', 'rbd.n_water0=1.0')
 PARTS = ('warm', 'within', 'noise03', 'claims', 'rbd', 'qpcost', 'figure')
@@ -207,8 +204,7 @@ def part_noise03(r: Runner, seeds) -> list[str]:
 
 def part_claims(r: Runner) -> list[str]:
     """test_reproduction's assertions, unchanged, on runs with the adaptation on."""
-    sys.path.insert(0, str(REPO / 'tests'))
-    import test_reproduction as tr
+    tr = test_module('test_reproduction.py', 'test_reproduction')
     specs = {'claims_nmpc': (None, ('learner.method=nmpc',))}
     specs.update({f'claims_{m}_on': (None, (f'learner.method={m}', *ON))
                   for m in ('m1', 'm2', 'm3', 'ilmpc')})
@@ -258,10 +254,11 @@ def part_claims(r: Runner) -> list[str]:
 
 
 def part_rbd(r: Runner) -> list[str]:
-    r.run({'rbd_A': (RBD, ('batches=3',))})
-    res = r.run({'rbd_Bc': (RBD, RBD_B),
-                 'rbd_Bw': (RBD, (*RBD_B, f'learner.warm_start={r.folder("rbd_A")}')),
-                 'rbd_off': (RBD, ()), 'rbd_on': (RBD, ON)})
+    rbd = str(checkout() / 'config' / 'rbd_m1.yaml')
+    r.run({'rbd_A': (rbd, ('batches=3',))})
+    res = r.run({'rbd_Bc': (rbd, RBD_B),
+                 'rbd_Bw': (rbd, (*RBD_B, f'learner.warm_start={r.folder("rbd_A")}')),
+                 'rbd_off': (rbd, ()), 'rbd_on': (rbd, ON)})
     a = r.cache['rbd_A']['error_norm']
     c, w = res['rbd_Bc']['error_norm'], res['rbd_Bw']['error_norm']
     off, on = res['rbd_off']['error_norm'], res['rbd_on']['error_norm']

@@ -1,0 +1,1 @@
+"""The ML-MPC commands (setup.py COMMANDS): each module's main(argv=None) returns the exit code."""
