@@ -1,11 +1,7 @@
-"""Test-session wiring: core on sys.path, one ROS domain id per run, localhost discovery."""
+"""Test-session wiring: one ROS domain id per run, localhost discovery. The packages are
+the built workspace's (source scripts/env.sh)."""
 import os
-import sys
 from pathlib import Path
-
-ROOT = Path(__file__).resolve().parent.parent
-# The core is plain Python: importable without a colcon build.
-sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_core'))
 
 
 _domain_ctx = None

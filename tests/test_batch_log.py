@@ -15,17 +15,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
-# The module is pure Python: test the source tree, not the last colcon build.
-sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_learner'))
+import rclpy  # (no skip: a suite without ROS must fail, not pass)
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
-import rclpy  # noqa: E402  (no skip: a suite without ROS must fail, not pass)
-from rclpy.qos import (  # noqa: E402
-    DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
-from rclpy.serialization import serialize_message  # noqa: E402
-
-from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement  # noqa: E402
-from mlmpc_learner.bag import (  # noqa: E402
+from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
+from mlmpc_learner.bag import (
     BatchLogError, BatchLogWriter, message_definition, qos_metadata, qos_profile_dict,
     read_batch_log, salvage_log, scan_mcap, type_hash)
 
@@ -330,12 +325,11 @@ def test_mcap_summary_has_ros2_layout(batch_log):
 
 CHILD = '''
 import sys, time
-sys.path.insert(0, sys.argv[1])
 from mlmpc_learner.bag import BatchLogWriter
 assert 'rclpy' not in sys.modules   # the module must stay usable without ROS
-w = BatchLogWriter(sys.argv[2], batch=3, chunk_size=2048, compression='none')
+w = BatchLogWriter(sys.argv[1], batch=3, chunk_size=2048, compression='none')
 w.add_topic('/plant/measurement', 'mlmpc_interfaces/msg/Measurement', {'depth': 10})
-data = bytes.fromhex(sys.argv[3])
+data = bytes.fromhex(sys.argv[2])
 for k in range(200):
     w.write('/plant/measurement', data, 1000 + k)
 print('ready', flush=True)
@@ -347,8 +341,7 @@ def test_killed_writer_leaves_only_tmp(tmp_path, batch_log):
     final = tmp_path / 'batch_0003.mcap'
     data = build_messages(3)[1][3]
     child = subprocess.Popen(
-        [sys.executable, '-c', CHILD, str(ROOT / 'src' / 'mlmpc_learner'), str(final),
-         data.hex()], stdout=subprocess.PIPE, text=True)
+        [sys.executable, '-c', CHILD, str(final), data.hex()], stdout=subprocess.PIPE, text=True)
     try:
         assert child.stdout.readline().strip() == 'ready'
     finally:

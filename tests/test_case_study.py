@@ -4,6 +4,9 @@ registry, gets its own config section, and runs a 2-batch campaign offline and t
 the ROS graph with the generic core unchanged."""
 from __future__ import annotations
 
+import importlib.abc
+import importlib.machinery
+import importlib.metadata
 import json
 import os
 import subprocess
@@ -111,6 +114,23 @@ SHORT = ['plant.kind=tank', 'batches=2', 'plant.batch_minutes=6.0', 'learner.met
          'tank.noise_std=0.05', 'mpc.horizon=10']
 
 
+class InstalledIn(importlib.abc.MetaPathFinder):
+    """Makes the modules and distributions of `folder` importable and found by
+    importlib.metadata in this process, as an installed one's are (the graph's processes
+    get the folder on PYTHONPATH)."""
+
+    def __init__(self, folder: Path):
+        self.folder = str(folder)
+
+    def find_spec(self, name, path=None, target=None):
+        return importlib.machinery.PathFinder.find_spec(name, [self.folder])
+
+    def find_distributions(self, context=None):
+        name = context.name if context is not None else None
+        return importlib.machinery.PathFinder.find_distributions(
+            importlib.metadata.DistributionFinder.Context(name=name, path=[self.folder]))
+
+
 @pytest.fixture(scope='module')
 def plugin_dir(tmp_path_factory):
     """A folder that is a tiny installed distribution: its module and its dist-info."""
@@ -124,22 +144,21 @@ def plugin_dir(tmp_path_factory):
         [mlmpc.case_studies]
         tank = mlmpc_tank_case:TankCase
         '''))
-    sys.path.insert(0, str(d))
+    finder = InstalledIn(d)
+    sys.meta_path.append(finder)
     yield d
-    sys.path.remove(str(d))
+    sys.meta_path.remove(finder)
     case_study._LOADED.pop('tank', None)
     sys.modules.pop('mlmpc_tank_case', None)
 
 
 def test_builtin_case_studies_are_registered_entry_points():
     assert {'reactor', 'rbd'} <= set(case_study.available())
-    # the built workspace declares them in mlmpc_core's metadata, as SHIPPED says for an
-    # unbuilt source tree
-    from importlib import metadata
-    from mlmpc_core.cases import SHIPPED
-    installed = {ep.name: ep.value for ep in metadata.entry_points(
+    # mlmpc_core's own metadata declares them, as any plug-in's does
+    installed = {ep.name: ep.value for ep in importlib.metadata.entry_points(
         group=case_study.ENTRY_POINT_GROUP) if ep.dist.name.replace('-', '_') == 'mlmpc_core'}
-    assert installed == SHIPPED
+    assert installed == {'reactor': 'mlmpc_core.cases.reactor.case:ReactorCase',
+                         'rbd': 'mlmpc_core.cases.rbd.case:RbdCase'}
     assert case_study.get_case('rbd').input_gain and not case_study.get_case('reactor').input_gain
     with pytest.raises(case_study.CaseStudyError, match="'nonesuch'.*registered: .*reactor"):
         case_study.get_case('nonesuch')

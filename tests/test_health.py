@@ -3,7 +3,6 @@ plain Python, no ROS graph."""
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import pytest
@@ -11,11 +10,9 @@ import pytest
 from mlmpc_core import health
 from mlmpc_core.config import load_config
 from mlmpc_core.health import ERROR, OK, WARN, Limit, NodeHealth, RecentIncrease
+from mlmpc_hmi.state import END, MODEL_KEPT, NODE_RESTARTED, HmiState, json_clean
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_hmi'))  # pure modules: no build needed
-
-from mlmpc_hmi.state import END, MODEL_KEPT, NODE_RESTARTED, HmiState, json_clean  # noqa: E402
 
 
 # ------------------------------------------------------------------------------ levels

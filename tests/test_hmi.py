@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
 CHROMIUM, CHROMEDRIVER = '/usr/bin/chromium', '/usr/bin/chromedriver'
 K = 120
-# what scripts/setup.sh installs; without them this test fails (it must not skip)
+# what scripts/test_deps.sh installs; without them this test fails (it must not skip)
 CHROME_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
                 '--no-first-run', '--disable-background-networking',
                 '--disable-component-update', '--disable-sync', '--window-size=1500,1700')
@@ -38,7 +38,7 @@ def browser(tmp_path):
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
     for path in (CHROMIUM, CHROMEDRIVER):
-        assert Path(path).is_file(), f'{path} missing: run scripts/setup.sh as root'
+        assert Path(path).is_file(), f'{path} missing: run scripts/test_deps.sh as root'
     opts = webdriver.ChromeOptions()
     opts.binary_location = CHROMIUM
     for flag in CHROME_FLAGS:
@@ -199,7 +199,6 @@ def _answers(url: str) -> bool:
 def test_screen_is_read_only_and_local(tmp_path):
     """The screen's server alone (no graph): GET only, bound to 127.0.0.1, plotly.js
     from the plotly package."""
-    sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_hmi'))
     from mlmpc_core.config import load_config
     from mlmpc_hmi.batch_logs import BatchLogs
     from mlmpc_hmi.server import HmiServer, plotly_js

@@ -10,13 +10,11 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-# plain-Python modules of the bringup: importable without a colcon build
-sys.path += [str(ROOT / 'src' / 'mlmpc_ros'), str(ROOT / 'src' / 'mlmpc_bringup')]
+from mlmpc_bringup import run_folder as rf
+from mlmpc_bringup.respawn import GiveUp, NodeState, Restart, RestartPolicy
+from mlmpc_core.config import load_config
 
-from mlmpc_bringup.respawn import GiveUp, NodeState, Restart, RestartPolicy  # noqa: E402
-from mlmpc_bringup import run_folder as rf  # noqa: E402
-from mlmpc_core.config import load_config  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
 

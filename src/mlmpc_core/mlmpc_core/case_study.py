@@ -129,9 +129,6 @@ def _entry_points() -> dict[str, metadata.EntryPoint]:
     found: dict[str, metadata.EntryPoint] = {}
     for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
         found.setdefault(ep.name, ep)  # first on sys.path wins, as for imports
-    from .cases import SHIPPED  # this package's own, when its metadata is not installed
-    for name, value in SHIPPED.items():
-        found.setdefault(name, metadata.EntryPoint(name, value, ENTRY_POINT_GROUP))
     return found
 
 
