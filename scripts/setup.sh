@@ -1,10 +1,9 @@
 #!/usr/bin/env bash
-# One-command set-up on a fresh Debian 12 / CPython 3.11 machine, no root needed:
+# One-command set-up on a fresh Debian 12 / CPython 3.11 machine, no root needed, no
+# system package installed (what only the tests need: scripts/test_deps.sh):
 #   1. project venv (.venv)              2. pinned wheels (requirements.lock)
-#   3. fix-up of the wheels' CMake files 4. colcon build of ros2_ws (src/ packages)
-#   5. Debian packages: chromium + chromium-driver (tests/test_hmi.py), iproute2
-#      (tests/test_deployment.py): installed with apt-get when missing and run as root;
-#      without root they are only reported missing (those tests then fail, never skip)
+#   3. fix-up of the wheels' CMake files 4. colcon build of ros2_ws (src/ packages; the
+#      commands, mlmpc-campaign and the rest, land on PATH with source scripts/env.sh)
 # A second run only checks: each step is skipped when its stamp matches its inputs.
 # MLMPC_PYTHON picks the interpreter (default: python3.11, else python3).
 set -euo pipefail
@@ -77,22 +76,4 @@ else
   step "workspace: up to date"
 fi
 
-# --- 5. system packages (Debian): headless browser, iproute2 ----------------------------
-# chromium + chromium-driver: tests/test_hmi.py; iproute2 (`ip`): the hosts of a
-# deployment (network namespaces), tests/test_deployment.py.
-SYSTEM_PKGS="chromium chromium-driver"
-command -v ip > /dev/null || SYSTEM_PKGS="$SYSTEM_PKGS iproute2"
-if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ] && command -v ip > /dev/null; then
-  step "system packages: chromium, chromedriver and ip present"
-elif [ "$(id -u)" = 0 ]; then
-  step "installing $SYSTEM_PKGS (apt-get)"
-  { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q $SYSTEM_PKGS; } \
-    > "$STAMPS/apt-system.log" 2>&1 || { tail -20 "$STAMPS/apt-system.log" >&2; \
-    fail system-packages "apt-get install $SYSTEM_PKGS failed (see $STAMPS/apt-system.log)"; }
-  [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ] && command -v ip > /dev/null \
-    || fail system-packages "installed $SYSTEM_PKGS but chromium, chromedriver or ip is missing"
-else
-  step "system packages: SKIPPED, not root: $SYSTEM_PKGS missing, so tests/test_hmi.py or" \
-       "tests/test_deployment.py will fail; as root: apt-get update && apt-get install -y $SYSTEM_PKGS"
-fi
 step "ready: source scripts/env.sh"
