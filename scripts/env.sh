@@ -1,5 +1,6 @@
 # Source me (bash): makes this shell, and processes it starts, ready to import rclpy and
-# the workspace's interfaces without the ROS wheels' re-exec of the interpreter.
+# the workspace's packages without the ROS wheels' re-exec of the interpreter, with the
+# commands (mlmpc-campaign, ...: src/mlmpc_cli) on PATH.
 #   source scripts/env.sh
 # MLMPC_ENV_NO_WORKSPACE=1 skips the colcon workspace (used by setup.sh before building).
 

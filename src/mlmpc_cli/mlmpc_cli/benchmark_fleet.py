@@ -1,4 +1,4 @@
-"""mlmpc-benchmark-fleet: how the graph scales with the number of batch units (a benchmark, not a test).
+"""How the graph scales with the number of batch units (a benchmark, not a test).
 
 Each run is a `mlmpc-campaign --fleet N` process of its own, as a user runs it:
 

@@ -1,4 +1,4 @@
-"""mlmpc-benchmark-graph: the node graph: the default reactor campaign (10 x 400 samples, Method 1)
+"""Benchmark of the node graph: the default reactor campaign (10 x 400 samples, Method 1)
 through plant, MPC and learner in three processes, lockstep timing.
 
 Prints wall time, real-time factor (sim time / wall time) and the loop latency

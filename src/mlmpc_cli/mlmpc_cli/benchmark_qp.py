@@ -1,4 +1,4 @@
-"""mlmpc-benchmark-qp: the ML-MPC controller per sample: MlMpc.compute with OSQP and with DAQP, and
+"""Benchmark of the ML-MPC controller per sample: MlMpc.compute with OSQP and with DAQP, and
 the dense per-sample rebuild it replaced, all on the same QPs of one closed-loop run.
 
 Closed-loop batches of MlMpc (OSQP) on the reactor: batch 1 with the paper's initial model

@@ -1,4 +1,4 @@
-"""mlmpc-benchmark-rbd: wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
+"""Wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
 the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample).
 
     mlmpc-benchmark-rbd [--repeat 3]

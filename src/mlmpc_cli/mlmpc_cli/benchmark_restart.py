@@ -1,4 +1,4 @@
-"""mlmpc-benchmark-restart: time from a node's death to its replacement being back in the loop (docs/RELIABILITY.md).
+"""Time from a node's death to its replacement being back in the loop (docs/RELIABILITY.md).
 
     mlmpc-benchmark-restart [--runs 5] [--nodes mpc plant learner]
                             [--param plant.input_timeout_s=1.0 ...]

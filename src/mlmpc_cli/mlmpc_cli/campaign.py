@@ -1,4 +1,4 @@
-"""mlmpc-campaign: run an ML-MPC campaign, offline (the batch loop in one process) or over ROS.
+"""Run an ML-MPC campaign: offline (the batch loop in one process) or over ROS.
 
     mlmpc-campaign --config config/reactor_m1.yaml --set batches=4 --offline --out out/m1
     mlmpc-campaign --resume --out out/m1     # continue a stopped campaign (ROS mode)

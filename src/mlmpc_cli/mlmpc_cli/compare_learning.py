@@ -1,4 +1,4 @@
-"""mlmpc-compare-learning: warm start and within-batch adaptation, measured: the tables of docs/LEARNING.md and
+"""Warm start and within-batch adaptation, measured: the tables of docs/LEARNING.md and
 the figure error_norm per batch for cold, warm-started, batch-to-batch only and
 within-batch.
 

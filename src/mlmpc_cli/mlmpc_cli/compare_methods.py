@@ -1,5 +1,4 @@
-"""mlmpc-compare-methods: run every method offline with the same config and put ||e||2
-per batch on one plot.
+"""Run every method offline with the same config and put ||e||2 per batch on one plot.
 
     mlmpc-compare-methods --out out/compare [--batches 10] [--set key=value ...]
 writes out/compare/<method>/ (a full campaign each), error_norm_all.png, comparison.json.

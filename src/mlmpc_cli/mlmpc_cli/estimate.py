@@ -1,5 +1,4 @@
-"""mlmpc-estimate: re-run an estimator on recorded batch logs; write theta_hat / d_hat;
-optionally push.
+"""Re-run an estimator on recorded batch logs; write theta_hat / d_hat; optionally push.
 
     mlmpc-estimate out/m1/batch_001.mcap out/m1/batch_002.mcap --method m2 --out m2.json
     mlmpc-estimate out/m1/batch_003.mcap --out next.npz --push

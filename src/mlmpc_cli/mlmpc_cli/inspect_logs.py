@@ -1,5 +1,4 @@
-"""mlmpc-inspect-logs: inspect batch logs: topics, types, message counts, duration,
-error_norm, completeness.
+"""Inspect batch logs: topics, types, message counts, duration, error_norm, completeness.
 
     mlmpc-inspect-logs out/m1                      # every log of a campaign folder
     mlmpc-inspect-logs out/m1/batch_004.mcap.tmp --salvage

@@ -1,4 +1,4 @@
-"""mlmpc-profile-graph: per-sample CPU cost of the node graph, per process (a benchmark, not a test).
+"""Per-sample CPU cost of the node graph, per process (a benchmark, not a test).
 
 Runs campaigns through `mlmpc-campaign` (launcher + plant, MPC, learner processes) and
 samples every process's CPU time (user + sys, /proc/<pid>/stat) every --poll seconds. The

@@ -1,4 +1,4 @@
-"""mlmpc-replay: re-publish batch logs onto the graph (recorded types, QoS and /clock).
+"""Re-publish batch logs onto the graph (recorded types, QoS and /clock).
 
     mlmpc-replay out/m1/batch_001.mcap out/m1/batch_002.mcap --rate 4
     mlmpc-replay out/m1 --fast --wait-learner 30 --remap /plant/measurement:=/replay/meas
