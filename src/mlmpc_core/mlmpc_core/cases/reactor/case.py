@@ -12,7 +12,7 @@ from typing import Literal
 import numpy as np
 
 from ...case_study import CaseStudy
-from ...section import ConfigError, Section, check_schedule, check_value, freeze, section, setting
+from ...section import Section, check_schedule, check_value, freeze, section, setting
 from .plant import ReactorPlant, reaction_heat, reactor_derivatives
 
 
