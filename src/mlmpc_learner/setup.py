@@ -17,11 +17,12 @@ setup(
     zip_safe=True,
     maintainer='ML-MPC team',
     maintainer_email='mlmpc@example.org',
-    description='Learner node: records each batch to MCAP, runs the estimator between batches and pushes theta_hat / d_hat to the MPC.',
+    description='Learner nodes: the live one records each batch to MCAP, estimates and pushes theta_hat / d_hat to the MPC; the passive one re-estimates a replay.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'learner_node = mlmpc_learner.learner_node:main',
+            'passive_learner_node = mlmpc_learner.passive_node:main',
         ],
     },
 )

@@ -26,13 +26,14 @@ import sys
 from importlib import import_module
 
 from mlmpc_ros import names, qos
+from mlmpc_ros.answer import ACCEPTED, REFUSED, answer
 from mlmpc_ros.spin import run_nodes
 
 # role -> (module, class) of the node
 NODE_CLASSES = {
     'plant': ('mlmpc_plant.plant_node', 'PlantNode'),
     'mpc': ('mlmpc_controller.mpc_node', 'MpcNode'),
-    'learner': ('mlmpc_learner.learner_node', 'LearnerNode'),
+    'learner': ('mlmpc_learner.live_node', 'LiveLearnerNode'),
 }
 # what a hosted node leaves to its container
 HOSTED_OPTIONS = {'enable_communication_interface': False, 'start_parameter_services': False,
@@ -76,16 +77,13 @@ def lifecycle_server(process: str):
         def on_call(request, response):
             node = hosted.get(request.node)
             if node is None:
-                response.success = False
-                response.reason = (f'{request.node!r} is not hosted by {process} '
-                                   f'(it hosts {", ".join(hosted)})')
-                return response
-            if request.transition == ChangeNodeState.Request.GET_STATE:
-                response.success = True
+                return answer(response, REFUSED, f'{request.node!r} is not hosted by {process} '
+                                                 f'(it hosts {", ".join(hosted)})')
+            if request.transition == ChangeNodeState.Request.GET_STATE \
+                    or node.change_state(request.transition):
+                answer(response, ACCEPTED)
             else:
-                response.success = node.change_state(request.transition)
-                if not response.success:
-                    response.reason = node.failure or 'not a transition of its state'
+                answer(response, REFUSED, node.failure or 'not a transition of its state')
             response.state = node.lifecycle_state
             return response
         server.create_service(ChangeNodeState, names.container_service(process), on_call,

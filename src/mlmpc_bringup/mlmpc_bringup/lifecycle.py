@@ -18,6 +18,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 
+from mlmpc_core.answers import AnswerStatus
 from mlmpc_interfaces.srv import ChangeNodeState
 from mlmpc_ros import diagnostics, names, qos
 
@@ -81,7 +82,7 @@ class ContainerService:
         req = ChangeNodeState.Request(node=name, transition=(
             ChangeNodeState.Request.GET_STATE if call == 'get_state' else TRANSITION_IDS[call]))
         return self.client.call_async(req), \
-            lambda res: Answer(bool(res.success), res.state, res.reason)
+            lambda res: Answer(res.status == AnswerStatus.ACCEPTED, res.state, res.reason)
 
     def destroy(self) -> None:
         self.ros.destroy_client(self.client)

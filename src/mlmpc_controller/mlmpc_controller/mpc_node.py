@@ -31,15 +31,16 @@ import sys
 import numpy as np
 from rclpy.clock import Clock, ClockType
 
+from mlmpc_core.answers import status_of
 from mlmpc_core.config import n_samples
 from mlmpc_core.controllers import control, make_controller, make_learner
 from mlmpc_core.model_check import memory_rejection, model_rejection
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.sequence import Drops, MeasurementSequence, model_run_rejection
-from mlmpc_core.supervision import retryable
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetModel, GetStatus, UpdateModel
 from mlmpc_ros import names, qos
+from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
 from mlmpc_ros.convert import control_to_msg, measurement_from_msg, memory_from_msg, \
     model_from_msg
 from mlmpc_ros.diagnostics import controller_values
@@ -137,8 +138,9 @@ class MpcNode(ManagedNode):
         res = future.result()
         if res is None:
             return
-        if not res.ok:
-            if not retryable(res.reason):  # the campaign has not started: batch 1 comes next
+        status = status_of(res)
+        if status != ACCEPTED:
+            if status == REFUSED:  # the campaign has not started: batch 1 comes next
                 self.synced = True
             return
         run = (int(res.model.batch), int(res.model.attempt))
@@ -167,26 +169,26 @@ class MpcNode(ManagedNode):
     def on_update_model(self, request, response):
         msg = request.model
         run = (int(msg.batch), int(msg.attempt))
+        response.pending_batch = 0
         if not self.active:
-            response.accepted, response.pending_batch = False, 0
-            response.reason = f'waiting: the MPC is {self.lifecycle_state}'
-            return response
-        reason = self.auth.rejection(msg)
+            return answer(response, RETRY_LATER, f'waiting: the MPC is {self.lifecycle_state}')
+        status, reason = REFUSED, self.auth.rejection(msg)
         if not reason:
             reason = model_run_rejection(run, self.run, self.expected_batch)
             if reason and self.run is None and not self.synced:
-                reason += ' (not yet synchronised with the learner)'
+                # not a stray: the learner got here first and sends it again
+                status, reason = RETRY_LATER, reason + ' (not yet synchronised with the learner)'
         if not reason:
             reason = self._content_rejection(msg)
         if reason:
             self.rejected_updates += 1
-            if not reason.endswith('(not yet synchronised with the learner)'):
-                # the other is not a stray: the learner got here first and sends it again
+            if status == REFUSED:
                 self.drops.add('update_model', reason)
             self.get_logger().warn(f'model update rejected: {reason}')
         else:
+            status = ACCEPTED
             self._accept(model_from_msg(msg), memory_from_msg(msg), run)
-        response.accepted, response.reason = not reason, reason
+        answer(response, status, reason)
         response.pending_batch = self.pending[2][0] if self.pending is not None else 0
         return response
 
@@ -276,6 +278,7 @@ class MpcNode(ManagedNode):
         self.pub.publish(self.auth.sign(out))
 
     def on_status(self, request, response):
+        answer(response, ACCEPTED)
         response.node = self.get_fully_qualified_name()
         response.state = ('running' if self.batch_open else 'idle') if self.active \
             else self.lifecycle_state

@@ -14,6 +14,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field
 
+from mlmpc_core.answers import AnswerStatus
+
 
 class Phase(enum.Enum):
     WAITING_FOR_GRAPH = 'waiting-for-graph'  # services and topics not wired yet
@@ -28,10 +30,34 @@ class Phase(enum.Enum):
 
 @dataclass(frozen=True)
 class Action:
-    kind: str  # push | start | finish | abort | fail | done
+    """What the node is to do for run (batch, attempt); the node dispatches on the type."""
     batch: int = 0
     attempt: int = 0
     reason: str = ''
+
+
+class Push(Action):
+    """Open the run's log, publish its model and send it to the MPC."""
+
+
+class Start(Action):
+    """Ask the plant to start the run."""
+
+
+class Finish(Action):
+    """Close the run's record and learn from it (reason: what it lacks, e.g. no END)."""
+
+
+class Abort(Action):
+    """Set the cut run's record aside; the batch runs again."""
+
+
+class Fail(Action):
+    """The campaign gives up, for `reason`."""
+
+
+class Done(Action):
+    """Every batch is learned."""
 
 
 @dataclass
@@ -45,14 +71,6 @@ class Timeouts:
     end_s: float = 10.0          # after the last sample: wait for the plant's END
     report_s: float = 2.0        # after END: wait for what the MPC sent (report, proposals)
     max_attempts: int = 3
-
-
-RETRYABLE = ('waiting', 'still running', 'no answer', 'not yet synchronised')
-
-
-def retryable(reason: str) -> bool:
-    """A refusal that means 'not now' (a node starting up, a batch still ending)."""
-    return any(word in reason for word in RETRYABLE)
 
 
 @dataclass
@@ -104,13 +122,13 @@ class BatchSupervisor:
         self.phase, self.since = phase, now
         self.sent_at = self.retry_at = None
 
-    def _call(self, kind: str, phase: Phase, now: float) -> list[Action]:
+    def _call(self, action: type[Action], phase: Phase, now: float) -> list[Action]:
         if self.phase != phase:
             self._enter(phase, now)
         self.sent_at, self.retry_at = now, None
-        if kind == 'start':  # the run's first samples may come before the plant's answer
+        if action is Start:  # the run's first samples may come before the plant's answer
             self.record = RunRecord(self.K, last_at=now)
-        return [Action(kind, self.batch, self.attempt)]
+        return [action(self.batch, self.attempt)]
 
     def _recording(self) -> bool:
         return self.phase in (Phase.STARTING, Phase.RUNNING)
@@ -118,7 +136,7 @@ class BatchSupervisor:
     def _fail(self, reason: str, now: float) -> list[Action]:
         self._enter(Phase.FAILED, now)
         self.reason = reason
-        return [Action('fail', self.batch, self.attempt, reason)]
+        return [Fail(self.batch, self.attempt, reason)]
 
     def _defer(self, reason: str, now: float) -> list[Action]:
         """A call refused for now: again after retry_s, until plant_wait_s have passed."""
@@ -135,26 +153,26 @@ class BatchSupervisor:
             return []
         if self.batch > self.B:
             self._enter(Phase.DONE, now)
-            return [Action('done', self.B, 0)]
-        return self._call('push', Phase.PUSHING, now)
+            return [Done(self.B, 0)]
+        return self._call(Push, Phase.PUSHING, now)
 
-    def model_answer(self, accepted: bool, reason: str, now: float) -> list[Action]:
-        """accepted, or rejected with the MPC's reason ('' = no answer)."""
+    def model_answer(self, status: AnswerStatus, reason: str, now: float) -> list[Action]:
+        """The MPC's answer to the push, and its reason ('' = no answer)."""
         if self.phase != Phase.PUSHING or self.sent_at is None:
             return []
-        if not accepted and retryable(reason or 'no answer'):
+        if status == AnswerStatus.RETRY_LATER:
             return self._defer(reason or 'no answer', now)
         # accepted, or rejected for good: the old model is kept, the run goes ahead
-        return self._call('start', Phase.STARTING, now)
+        return self._call(Start, Phase.STARTING, now)
 
-    def start_answer(self, accepted: bool, reason: str, now: float) -> list[Action]:
+    def start_answer(self, status: AnswerStatus, reason: str, now: float) -> list[Action]:
         if self.phase != Phase.STARTING or self.sent_at is None:
             return []
-        if accepted:
+        if status == AnswerStatus.ACCEPTED:
             self._enter(Phase.RUNNING, now)
             self.record.last_at = max(self.record.last_at, now)
             return self._check(now)
-        if retryable(reason or 'no answer'):
+        if status == AnswerStatus.RETRY_LATER:
             return self._defer(reason or 'no answer', now)
         return self._fail(f'plant refused batch {self.batch} attempt {self.attempt}: '
                           f'{reason}', now)
@@ -197,8 +215,21 @@ class BatchSupervisor:
     def _check(self, now: float) -> list[Action]:
         if self.phase == Phase.RUNNING and self.record.complete(now, self.t):
             self._enter(Phase.LEARNING, now)
-            return [Action('finish', self.batch, self.attempt)]
+            return [Finish(self.batch, self.attempt)]
         return []
+
+    def next_timeout(self) -> float | None:
+        """When the running batch's one timeout falls due (no sample for sample_s, no END
+        for end_s after the last sample, no report for report_s after END); None in the
+        other phases."""
+        if self.phase != Phase.RUNNING:
+            return None
+        r, t = self.record, self.t
+        if not r.all_samples():
+            return r.last_at + t.sample_s
+        if r.end_at is None:
+            return r.last_at + t.end_s
+        return r.end_at + t.report_s
 
     def tick(self, now: float) -> list[Action]:
         """Timeouts; the node calls it a few times a second."""
@@ -209,9 +240,9 @@ class BatchSupervisor:
                                   f'{self.t.graph_s:g} s', now)
             return []
         if p in (Phase.PUSHING, Phase.STARTING):
-            kind = 'push' if p == Phase.PUSHING else 'start'
+            action = Push if p == Phase.PUSHING else Start
             if self.retry_at is not None and now >= self.retry_at:
-                return self._call(kind, p, now)
+                return self._call(action, p, now)
             if self.sent_at is not None and now - self.sent_at > self.t.call_s:
                 return self._defer('no answer', now)
             return []
@@ -220,13 +251,13 @@ class BatchSupervisor:
             if r.all_samples() and r.end_at is None and now - r.last_at > self.t.end_s:
                 # every sample is in but the plant's END never came: learn from the samples
                 self._enter(Phase.LEARNING, now)
-                return [Action('finish', self.batch, self.attempt, 'no END from the plant')]
+                return [Finish(self.batch, self.attempt, 'no END from the plant')]
             if r.complete(now, self.t):
                 return self._check(now)
             if not r.all_samples() and now - r.last_at > self.t.sample_s:
                 self._enter(Phase.ABORTING, now)
-                return [Action('abort', self.batch, self.attempt,
-                               f'no sample for {self.t.sample_s:g} s after sample '
+                return [Abort(self.batch, self.attempt,
+                              f'no sample for {self.t.sample_s:g} s after sample '
                                f'{r.last_sample}')]
         return []
 
@@ -237,9 +268,9 @@ class BatchSupervisor:
             return []
         if self.batch >= self.B:
             self._enter(Phase.DONE, now)
-            return [Action('done', self.batch, self.attempt)]
+            return [Done(self.batch, self.attempt)]
         self.batch, self.attempt = self.batch + 1, 1
-        return self._call('push', Phase.PUSHING, now)
+        return self._call(Push, Phase.PUSHING, now)
 
     def aborted(self, now: float) -> list[Action]:
         """The cut record is closed: the batch runs again, as its next attempt."""
@@ -248,14 +279,14 @@ class BatchSupervisor:
         if self.attempt >= self.t.max_attempts:
             return self._fail(f'batch {self.batch} aborted {self.attempt} times', now)
         self.attempt += 1
-        return self._call('push', Phase.PUSHING, now)
+        return self._call(Push, Phase.PUSHING, now)
 
     def abort_now(self, reason: str, now: float) -> list[Action]:
         """The node knows the run cannot finish (e.g. its plant was replaced)."""
         if not self._recording():
             return []
         self._enter(Phase.ABORTING, now)
-        return [Action('abort', self.batch, self.attempt, reason)]
+        return [Abort(self.batch, self.attempt, reason)]
 
     def fail(self, reason: str, now: float) -> list[Action]:
         if self.phase in (Phase.DONE, Phase.FAILED):

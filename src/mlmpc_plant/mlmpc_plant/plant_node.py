@@ -39,6 +39,7 @@ from mlmpc_core.trajectory_stats import median_p99
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_ros import names, qos
+from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
 from mlmpc_ros.convert import measurement_to_msg, stamp
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import check_parameters, declare, read_auth, read_config, \
@@ -188,40 +189,34 @@ class PlantNode(ManagedNode):
     def on_start_batch(self, request, response):
         response.n_samples, response.dt = self.K, float(self.plant.dt)
         if not self.active:  # configured, not (yet, or no longer) taking part
-            response.accepted = False
-            response.reason = f'waiting: the plant is {self.lifecycle_state}'
-            return response
+            return answer(response, RETRY_LATER, f'waiting: the plant is {self.lifecycle_state}')
         reason = self.auth.rejection(request)
         run = (int(request.batch), int(request.attempt))
-        if not reason and self.running:
-            reason = f'batch {self.batch} attempt {self.attempt} is still running'
+        if not reason and self.running:  # the learner asks again once it has ended
+            return answer(response, RETRY_LATER,
+                          f'batch {self.batch} attempt {self.attempt} is still running')
         if not reason:
             reason = start_rejection(run, self.last_started)
         if reason:
-            if 'still running' not in reason:
-                self.drops.add('start_batch', reason)
-                self.get_logger().warn(f'start of batch {run[0]} attempt {run[1]} refused: '
-                                       f'{reason}')
-            response.accepted, response.reason = False, reason
-            return response
+            self.drops.add('start_batch', reason)
+            self.get_logger().warn(f'start of batch {run[0]} attempt {run[1]} refused: '
+                                   f'{reason}')
+            return answer(response, REFUSED, reason)
         need = self.get_parameter('min_measurement_subscribers').value
         have = self.pub_meas.get_subscription_count()
-        if have < need:  # 'waiting' tells the caller to retry
-            response.accepted = False
-            response.reason = f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}'
-            return response
+        if have < need:
+            return answer(response, RETRY_LATER,
+                          f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}')
         if self.count_publishers(names.CONTROL_INPUT) < 1:
-            response.accepted = False
-            response.reason = f'waiting for a publisher on {names.CONTROL_INPUT}'
-            return response
+            return answer(response, RETRY_LATER,
+                          f'waiting for a publisher on {names.CONTROL_INPUT}')
         try:
             scenario = json.loads(request.scenario_json) if request.scenario_json else {}
             if not isinstance(scenario, dict):
                 raise ValueError('scenario_json must be a JSON object')
             m0 = self.plant.start_batch(run[0], **scenario)
         except (ValueError, TypeError) as exc:
-            response.accepted, response.reason = False, f'cannot start batch: {exc}'
-            return response
+            return answer(response, REFUSED, f'cannot start batch: {exc}')
         self.batch, self.attempt = run
         self.last_started = run
         self.k = 0
@@ -242,8 +237,7 @@ class PlantNode(ManagedNode):
                 self._begin(start, m0, period)
         else:
             self._begin(start, m0)
-        response.accepted, response.reason = True, ''
-        return response
+        return answer(response, ACCEPTED)
 
     def _begin(self, start: str, m0, period: float | None = None) -> None:
         """START and sample 0; then the realtime tick every period, or (lockstep) the
@@ -366,6 +360,7 @@ class PlantNode(ManagedNode):
             self._advance(*self.u_fresh)
 
     def on_status(self, request, response):
+        answer(response, ACCEPTED)
         response.node = self.get_fully_qualified_name()
         response.state = ('running' if self.running else 'idle') if self.active \
             else self.lifecycle_state
