@@ -82,6 +82,13 @@ class ManagedNode(LifecycleNode):
         return {}
 
     # --- lifecycle callbacks -----------------------------------------------------------
+    # Private rclpy API, kept on purpose: rclpy (jazzy, rclpy/lifecycle/node.py) runs every
+    # transition, from its change_state service and from the public trigger_*(), through
+    # the name-mangled LifecycleNodeMixin.__change_state, which raises RCLError out of the
+    # service callback for a transition the state does not have; there is no public hook
+    # to answer that, nor a public getter of the current state (`_state_machine`, read
+    # by lifecycle_state below). Missing upstream: a `current_state` property and a way to
+    # refuse an invalid transition from the service without raising.
     def _LifecycleNodeMixin__change_state(self, transition_id: int):
         """rclpy's transition step, for a transition the current state does not have
         (a request that came twice, one of them late): rclpy raises that out of the
@@ -106,7 +113,7 @@ class ManagedNode(LifecycleNode):
 
     @property
     def lifecycle_state(self) -> str:
-        return self._state_machine.current_state[1]
+        return self._state_machine.current_state[1]  # no public getter: see above
 
     def on_configure(self, state) -> TransitionCallbackReturn:
         self._owned = []
