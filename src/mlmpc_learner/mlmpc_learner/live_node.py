@@ -30,13 +30,13 @@ from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, P
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
-from mlmpc_learner.estimate import estimate
 from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_timeouts
 from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_learner.recorder import BatchRecorder
 from mlmpc_learner.run_entry import run_extra
 from mlmpc_learner.run_filter import RunFilter
+from mlmpc_learner.run_models import RunModels
 from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
     recover
 from mlmpc_learner.service_call import ServiceCall
@@ -48,7 +48,6 @@ from mlmpc_ros.convert import model_to_msg, stamp_ns
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import check_parameters, declare, read_auth, read_config, \
     watch_parameters
-from mlmpc_ros.spin import run_node
 
 
 class LiveLearnerNode(ManagedNode):
@@ -107,14 +106,14 @@ class LiveLearnerNode(ManagedNode):
         for note in standing.notes:
             self.get_logger().warn(note)
         self.summary = CampaignRecorder(self.cfg, self.out_dir, standing.entries)
-        self.ran_on = standing.ran_on  # the model the last finished batch ran on
+        self.models = RunModels(self.estimator, standing.ran_on)
         if standing.last_data is None:  # batch 1: cold, or learner.warm_start's source
             initial = self.estimator.initial_model()
             model, u_prev, self.summary.warm_start = batch1_candidate(self.cfg, initial)
-            self.candidate = (model, u_prev)
+            self.models.candidate = (model, u_prev)
         else:
-            self.candidate = self._estimate(standing.last_data, standing.ran_on)
-        self.run_model = self.candidate  # what the MPC has for the run in progress
+            self._estimated(self.models.estimate(standing.last_data), standing.last_data.batch)
+        self.models.accepted()  # what the MPC has for the run in progress
         self.fresh_start = standing.next_batch == 1 and standing.next_attempt == 1
         # faults of the batch in progress: attempts a learner before this one set aside
         self.faults = [Fault.set_aside(i + 1, p.name) for i, p in
@@ -136,7 +135,6 @@ class LiveLearnerNode(ManagedNode):
         self.report: dict = {}
         self.last_stamp = None  # sim time of the run's last sample
         self.run_started_wall = 0.0
-        self.kept_reason = ''  # why the MPC kept the old model for the run, if it did
         self.batch = 0
 
     def activate(self) -> None:
@@ -162,12 +160,9 @@ class LiveLearnerNode(ManagedNode):
         return {'phase': self.sup.phase.value, 'batch': self.batch,
                 'log': self.recorder.tmp_path,
                 'log_bytes': diagnostics.file_bytes(self.recorder.tmp_path),
-                'last_estimate_batch': self.candidate[0].batch,
-                'model_update': self._model_update(),
+                'last_estimate_batch': self.models.candidate[0].batch,
+                'model_update': self.models.model_update,
                 'failures': len(self.failures), 'dropped': self.filter.drops.total()}
-
-    def _model_update(self) -> str:
-        return f'kept: {self.kept_reason}' if self.kept_reason else 'accepted'
 
     # --- recording -------------------------------------------------------------------
     def _heard(self, topic: str, msg, raw: bytes, log_ns: int, pub_ns: int) -> None:
@@ -251,7 +246,7 @@ class LiveLearnerNode(ManagedNode):
             self.recorder.open(batch_log_path(self.out_dir, run[0]), run[0],
                                custom_data={'attempt': run[1]})
             self.log_run = run
-        msg = self.signed_model(run, *self.candidate)
+        msg = self.signed_model(run, *self.models.candidate)
         self.pub_model.publish(msg)
         if not self.update_call.ready():
             self._do(self.sup.model_answer(RETRY_LATER, 'no answer: the MPC service is not up',
@@ -271,19 +266,16 @@ class LiveLearnerNode(ManagedNode):
             self._do(actions)  # deferred or failed
             return
         if status == ACCEPTED:
-            self.run_model = self.candidate
+            self.models.accepted()
             detail = {'method': self.method}
-            if self.kept_reason:
-                detail['kept'] = self.kept_reason
+            if self.models.kept_reason:
+                detail['kept'] = self.models.kept_reason
             self._event(BatchEvent.MODEL_ACCEPTED, run, detail)
         else:
             self.get_logger().error(f'model for batch {run[0]} rejected: {reason}; '
                                     'the MPC keeps the old model')
             self.failures.append({'batch': run[0], 'stage': 'update', 'reason': reason})
-            self.kept_reason = reason
-            kept = self.ran_on.copy(batch=run[0]) if self.ran_on is not None \
-                else self.estimator.initial_model()
-            self.run_model = (kept, self.candidate[1])
+            self.models.refused(reason, run[0])
             self._event(BatchEvent.MODEL_KEPT, run, {'reason': reason})
         self._do(actions)
 
@@ -340,8 +332,7 @@ class LiveLearnerNode(ManagedNode):
             self.faults.append(Fault.missing_end(a.reason))
         entry = self._record(run, data, results, end, path)
         self.get_logger().info(f'batch {a.batch}/{self.B}: error_norm {entry["error_norm"]:.6g}')
-        self.ran_on = self.run_model[0]
-        self.candidate = self._estimate(data, self.ran_on)
+        self._estimated(self.models.learned(data), data.batch)
         actions = self.sup.learned(time.monotonic())
         if self.sup.phase == Phase.DONE:
             self._do(actions)
@@ -349,25 +340,20 @@ class LiveLearnerNode(ManagedNode):
         self._event(BatchEvent.END, run, {'entry': entry})
         self._do(actions)
 
-    def _estimate(self, data, ran_on):
-        """(model, memory) for the batch after `data`; the old model if the estimator fails."""
-        model, self.kept_reason = estimate(self.estimator, data, ran_on)
-        if model is None:  # keep the model, go on
-            self.get_logger().error(f'estimator failed after batch {data.batch}: '
-                                    f'{self.kept_reason}')
-            self.failures.append({'batch': data.batch + 1, 'stage': 'estimate',
-                                  'reason': self.kept_reason})
-            model = ran_on.copy(batch=data.batch + 1)
-        return model, np.asarray(data.u, float)[:, 0].copy()
+    def _estimated(self, failure: str, batch: int) -> None:
+        """An estimator that failed after `batch` kept the model: the campaign goes on."""
+        if failure:
+            self.get_logger().error(f'estimator failed after batch {batch}: {failure}')
+            self.failures.append({'batch': batch + 1, 'stage': 'estimate', 'reason': failure})
 
     def _record(self, run, data, results, end, path) -> dict:
         """The summary entry of the run: the batch as the plant ran it, and every fault."""
         truth = end.pop('truth', None)
         extra = run_extra(run[1], end, self.report, self.filter.drops.take(), results,
-                          self.faults, self.run_started_wall, self._model_update(), path.name)
+                          self.faults, self.run_started_wall, self.models.model_update, path.name)
         # qp_solve_us and fallback_count come from `results` (batch_entry): the held
         # samples' results have no solve time and count as fallbacks
-        entry = self.summary.record(data, self.run_model[0], results, truth, extra=extra)
+        entry = self.summary.record(data, self.models.run[0], results, truth, extra=extra)
         self.faults = []
         self.filter.recorded_at = time.time()
         return entry
@@ -401,7 +387,7 @@ class LiveLearnerNode(ManagedNode):
                 self.fresh_start and self.sup.phase == Phase.WAITING_FOR_GRAPH):
             return answer(response, REFUSED, f'campaign {self.sup.phase.value}')
         running = self.sup.phase in (Phase.STARTING, Phase.RUNNING)
-        model, u_prev = self.run_model if running else self.candidate
+        model, u_prev = self.models.run if running else self.models.candidate
         answer(response, ACCEPTED)
         response.running = running
         response.model = self.signed_model(self.sup.run, model, u_prev)
@@ -412,7 +398,7 @@ class LiveLearnerNode(ManagedNode):
         answer(response, ACCEPTED)
         response.node = self.get_fully_qualified_name()
         response.state = self.sup.phase.value
-        model = self.run_model[0]
+        model = self.models.run[0]
         response.batch = self.batch
         response.sample = max(self.filter.measurements.last + 1, 0)
         response.detail_json = json.dumps({'failures': self.failures,
@@ -427,7 +413,3 @@ class LiveLearnerNode(ManagedNode):
         the next pick-up of this folder sets it aside as an aborted attempt."""
         if self.recorder is not None:
             self.recorder.close_incomplete(reason)
-
-
-def main(args=None):
-    return run_node(LiveLearnerNode, args)
