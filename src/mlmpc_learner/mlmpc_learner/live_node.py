@@ -34,11 +34,11 @@ from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_timeouts
 from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_learner.recorder import BatchRecorder
+from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
+    recover
 from mlmpc_learner.run_entry import run_extra
 from mlmpc_learner.run_filter import RunFilter
 from mlmpc_learner.run_models import RunModels
-from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
-    recover
 from mlmpc_learner.service_call import ServiceCall
 from mlmpc_learner.tick import TickTimer, steady_timer
 from mlmpc_learner.warm_start import batch1_candidate
