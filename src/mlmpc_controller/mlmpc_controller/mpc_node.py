@@ -254,10 +254,8 @@ class MpcNode(ManagedNode):
             else:  # a run this MPC has no model for: ask where the campaign stands
                 self._ask_learner()
                 return
-        if not reason:
+        if not reason:  # a signed sample of the right size has a run followed by now
             reason = self.sequence.rejection(batch, attempt, k, len(msg.y))
-            if reason.startswith('no run followed'):
-                return  # signed, but of a run this MPC has not joined (yet): not a stray
         if reason:
             self.drops.add('measurement', reason)
             return

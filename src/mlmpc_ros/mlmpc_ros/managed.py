@@ -98,7 +98,7 @@ class ManagedNode(LifecycleNode):
         try:
             return super()._LifecycleNodeMixin__change_state(transition_id)
         except RCLError as exc:
-            if 'not registered' not in str(exc):
+            if 'not registered' not in str(exc):  # rcl's only sign of it: its error text
                 raise
         state = self.lifecycle_state
         done = GOAL_STATE.get(transition_id) == state
