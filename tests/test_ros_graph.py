@@ -237,16 +237,20 @@ def test_bad_model_updates_are_rejected_and_old_model_runs(graph_without_learner
         assert not res.accepted, name
         assert reason in res.reason, (name, res.reason)
         assert res.pending_batch == 0, name
+        # an MPC no learner has synchronised yet takes another batch's model later
+        assert res.status == (UpdateModel.Response.RETRY_LATER if name == 'wrong batch'
+                              else UpdateModel.Response.REFUSED), (name, res.status)
 
     inputs = []
     node.create_subscription(ControlInput, names.CONTROL_INPUT, inputs.append, qos.SAMPLE)
     start = node.create_client(StartBatch, names.START_BATCH)
     deadline = time.monotonic() + 20
     res = _call(node, start, StartBatch.Request(batch=1, attempt=1, scenario_json=''))
-    while res.reason.startswith('waiting') and time.monotonic() < deadline:
+    while res.status == StartBatch.Response.RETRY_LATER and time.monotonic() < deadline:
         time.sleep(0.1)  # the plant starts only once the MPC hears its measurements
         res = _call(node, start, StartBatch.Request(batch=1, attempt=1, scenario_json=''))
-    assert res.accepted and res.n_samples == K, res.reason
+    assert res.accepted and res.status == StartBatch.Response.ACCEPTED, res.reason
+    assert res.n_samples == K
     deadline = time.monotonic() + 60
     while len(inputs) < K and time.monotonic() < deadline:
         rclpy.spin_once(node, timeout_sec=0.05)
