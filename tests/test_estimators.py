@@ -462,7 +462,11 @@ def test_every_estimator_is_pure_and_returns_next_batch_model(method):
     est = make_learner(cfg)
     m0 = est.initial_model()
     assert m0.batch == 1 and m0.theta_hat.shape == (40,) and m0.d_hat.shape == (40,)
-    np.testing.assert_array_equal(m0.theta_hat, 3.0)
+    # the exact-model bound's learner reports the plant's true theta; the others start
+    # from learner.theta_hat0
+    np.testing.assert_array_equal(m0.theta_hat, cfg.theta_for_batch(1) if method == 'nmpc'
+                                  else cfg.learner.theta_hat0)
+    assert m0.theta_known == (method == 'nmpc')
     np.testing.assert_array_equal(m0.d_hat, 0.0)
     data = lpv_batch(cfg, noise=0.1)
     before = copy.deepcopy((data, m0))

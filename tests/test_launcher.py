@@ -149,7 +149,7 @@ def test_fresh_folder_and_force(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == \
         ['campaign.json', 'campaign.key', 'config.yaml', 'data', 'notes.txt']
     assert (out / 'data' / 'plant.csv').read_text() == '1,2'
-    assert load_config(out / 'config.yaml')['mpc']['horizon'] == 25
+    assert load_config(out / 'config.yaml').mpc.horizon == 25
     doc = json.loads((out / 'campaign.json').read_text())
     assert doc['campaign_id'] == campaign.campaign_id and len(campaign.campaign_id) == 16
     assert 'created' in doc and 'key_file' not in doc
