@@ -1,8 +1,10 @@
 """The learners' own parameters: the run folder, and the supervisor's timeouts."""
 from __future__ import annotations
 
+from pathlib import Path
+
 from mlmpc_core.supervision import Timeouts
-from mlmpc_ros.params import declare
+from mlmpc_ros.params import check_parameters, declare, read_auth, read_config
 
 TIMEOUT_PARAMS = {  # parameter -> (Timeouts field, description)
     'service_timeout_s': ('graph_s', 'wall seconds to wait for the plant and MPC services'),
@@ -44,3 +46,13 @@ def read_timeouts(node) -> Timeouts:
     return Timeouts(**{field: float(node.get_parameter(name).value)
                        for name, (field, _) in TIMEOUT_PARAMS.items()},
                     max_attempts=int(node.get_parameter('max_attempts').value))
+
+
+def read_setup(node) -> tuple:
+    """(config, campaign key, run folder) as a learner reads them when it configures: its
+    parameters checked first, the folder made."""
+    cfg, auth = read_config(node), read_auth(node)
+    check_parameters(node, node.checks)
+    out_dir = Path(node.get_parameter('out_dir').value)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return cfg, auth, out_dir

@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
 from mlmpc_core.answers import status_of
 from mlmpc_core.campaign import CampaignRecorder
-from mlmpc_core.methods import make_learner
 from mlmpc_core.faults import Fault
+from mlmpc_core.methods import make_learner
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, Phase, Push, \
     Start
@@ -30,7 +29,8 @@ from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
 from mlmpc_learner.events import learner_event
-from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_timeouts
+from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup, \
+    read_timeouts
 from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_learner.recorder import BatchRecorder
 from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attempt_path, \
@@ -45,8 +45,7 @@ from mlmpc_ros import diagnostics, names, qos
 from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
 from mlmpc_ros.convert import model_to_msg, stamp_ns
 from mlmpc_ros.managed import ManagedNode
-from mlmpc_ros.params import check_parameters, declare, read_auth, read_config, \
-    watch_parameters
+from mlmpc_ros.params import declare, watch_parameters
 
 
 class LiveLearnerNode(ManagedNode):
@@ -68,11 +67,7 @@ class LiveLearnerNode(ManagedNode):
                          Abort: self._abort, Fail: self._fail, Done: self._done}
 
     def configure(self) -> None:
-        self.cfg = read_config(self)
-        self.auth = read_auth(self)
-        check_parameters(self, self.checks)
-        self.out_dir = Path(self.get_parameter('out_dir').value)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.cfg, self.auth, self.out_dir = read_setup(self)
 
         self.method = self.cfg.learner.method
         self.B = int(self.cfg.batches)

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -24,7 +23,7 @@ from mlmpc_interfaces.srv import GetStatus
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_learner.estimate import estimate
 from mlmpc_learner.events import learner_event
-from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts
+from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup
 from mlmpc_learner.log_tools import PASSIVE_FRAME, batch_from_log, model_from_log, \
     write_estimates
 from mlmpc_learner.recorder import BatchRecorder
@@ -34,7 +33,7 @@ from mlmpc_ros import diagnostics, names, qos
 from mlmpc_ros.answer import ACCEPTED, answer
 from mlmpc_ros.convert import model_to_msg
 from mlmpc_ros.managed import ManagedNode
-from mlmpc_ros.params import check_parameters, read_auth, read_config, watch_parameters
+from mlmpc_ros.params import watch_parameters
 from mlmpc_ros.spin import run_node
 
 
@@ -46,11 +45,7 @@ class PassiveLearnerNode(ManagedNode):
         self.recorder: BatchRecorder | None = None
 
     def configure(self) -> None:
-        self.cfg = read_config(self)
-        self.auth = read_auth(self)
-        check_parameters(self, self.checks)
-        self.out_dir = Path(self.get_parameter('out_dir').value)
-        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.cfg, self.auth, self.out_dir = read_setup(self)
 
         self.method = self.cfg.learner.method
         self.K = self.cfg.n_samples
