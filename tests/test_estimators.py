@@ -160,7 +160,7 @@ def lasso_reference(est, y, u, lam):
     dt = est.dt
     g_lo = 2 / dt * math.tanh(est.theta_min * dt / 2)
     g_hi = 2 / dt * math.tanh(est.theta_max * dt / 2)
-    if est.penalty == 'l1':  # gamma = p - m, p, m >= 0 (the sign of g: g >= 0 here)
+    if est.opts.penalty == 'l1':  # gamma = p - m, p, m >= 0 (the sign of g: g >= 0 here)
         def fun(z):
             g, p, m = z[0], z[1:K + 1], z[K + 1:]
             gamma = np.concatenate([[g], p - m])
@@ -175,7 +175,7 @@ def lasso_reference(est, y, u, lam):
                                 options=dict(ftol=1e-15, gtol=1e-12, maxiter=50000,
                                              maxfun=100000))
         return res.x[0], res.x[1:K + 1] - res.x[K + 1:], res.fun
-    assert est.penalty == 'tv'  # q = q0 + cumsum(p - m)
+    assert est.opts.penalty == 'tv'  # q = q0 + cumsum(p - m)
     def unpack(z):
         g, q0, p, m = z[0], z[1], z[2:K + 1], z[K + 1:]
         return g, q0 + np.concatenate([[0.0], np.cumsum(p - m)]), p, m
@@ -225,7 +225,7 @@ def test_m2_fused_qp_satisfies_optimality():
     def obj(gamma):
         r = A @ gamma - b
         qq = gamma[1:]
-        return r @ r + lam * (np.abs(np.diff(qq)).sum() + est.rho * np.abs(qq).sum())
+        return r @ r + lam * (np.abs(np.diff(qq)).sum() + est.opts.rho * np.abs(qq).sum())
     gamma = np.concatenate([[g], q])
     f0 = obj(gamma)
     rng = np.random.default_rng(0)

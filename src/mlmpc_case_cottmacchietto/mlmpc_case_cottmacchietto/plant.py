@@ -9,11 +9,11 @@ reads the measured concentration the same way).
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from mlmpc_core.data import Measurement
 from mlmpc_core.plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
+from mlmpc_core.plants.zoh import zoh_step
 
 from . import model as M
 from .settings import params, ua_for_batch
@@ -69,15 +69,12 @@ class CottMacchiettoPlant:
     def step(self, u) -> Measurement:
         check_next_sample(self)
         tj = one_finite_input(u, 'jacket temperature')
-        sol = solve_ivp(M.rhs, (0.0, self.dt), self._x[self.k], method=self.method,
-                        jac=M.jacobian, args=(tj, self.UA, self.p),
-                        rtol=self.s.rtol, atol=self.s.atol)
-        if not sol.success:
-            raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
-                               f'{self.k}: {sol.message}')
+        x_next = zoh_step(M.rhs, M.jacobian, self._x[self.k], self.dt, (tj, self.UA, self.p),
+                          method=self.method, rtol=self.s.rtol, atol=self.s.atol,
+                          where=f'batch {self.batch} sample {self.k}')
         self._u[self.k] = tj
         self.k += 1
-        self._x[self.k] = sol.y[:, -1]
+        self._x[self.k] = x_next
         return self._measure()
 
     def truth(self, batch: int) -> dict:

@@ -49,13 +49,8 @@ class ThetaFilter:
         self.p_d0 = float(a.theta_std0) ** 2
         self.theta_min = float(cfg.learner.theta_min)
         self.theta_max = float(cfg.learner.theta_max)
-        self.max_rel = float(a.max_rel)
-        self.z_apply = float(a.z_apply)
-        self.dead_rel = float(a.dead_rel)
-        self.nis_max = float(a.nis_max)
-        self.nis_window = int(a.window)
-        self.persist = int(a.persist)
-        self.nis_gain = 1.0 / self.nis_window
+        self.opts = a  # the apply rule's thresholds, read as the section holds them
+        self.nis_gain = 1.0 / a.window
         self.reset(None, None, None)
 
     def reset(self, theta_hat, d_hat, b_hat) -> None:
@@ -63,8 +58,8 @@ class ThetaFilter:
         self.theta_hat, self.d_hat, self.b_hat = theta_hat, d_hat, b_hat
         if theta_hat is not None:
             ref = float(np.mean(theta_hat))
-            self.delta_lo, self.delta_hi = -self.max_rel * ref, self.max_rel * ref
-            self.dead = self.dead_rel * ref
+            self.delta_lo, self.delta_hi = -self.opts.max_rel * ref, self.opts.max_rel * ref
+            self.dead = self.opts.dead_rel * ref
         self.delta = 0.0
         self.x = None  # no state yet: the first measurement sets it
         # covariance of (x, delta), scalars: numpy on 2x2 costs more than the rest
@@ -122,7 +117,7 @@ class ThetaFilter:
         # held at its bound for as long as the nis window, not touched in a transient
         at_bound = not self.delta_lo < self.delta < self.delta_hi
         self.at_bound = self.at_bound + 1 if at_bound else 0
-        self.saturated |= self.at_bound >= self.nis_window
+        self.saturated |= self.at_bound >= self.opts.window
         self.k = k
         self.updates += 1
         self.shown = self.shown + 1 if self._shown() else 0
@@ -149,14 +144,14 @@ class ThetaFilter:
         the data (nis below nis_max) after a window of this batch's samples (the noise
         estimate), and delta never held at its bound in this batch (then more than theta
         is wrong: the model is kept). Once passed on, it follows delta while shown."""
-        return self.delta if self.shown >= self.persist else 0.0
+        return self.delta if self.shown >= self.opts.persist else 0.0
 
     def _shown(self) -> bool:
-        if self.saturated or self.nis > self.nis_max or len(self.dd) < self.nis_window:
+        if self.saturated or self.nis > self.opts.nis_max or len(self.dd) < self.opts.window:
             return False
         if self.p11 > IDENTIFIED ** 2 * self.p_d0:
             return False
-        return abs(self.delta) > max(self.z_apply * math.sqrt(max(self.p11, 0.0)), self.dead)
+        return abs(self.delta) > max(self.opts.z_apply * math.sqrt(max(self.p11, 0.0)), self.dead)
 
     def trajectory(self, delta: float) -> np.ndarray:
         """theta_hat + delta over the batch, inside the learner's bounds."""

@@ -189,27 +189,22 @@ class BatchSupervisor:
         return self._check(now)
 
     def proposal(self, sample: int, now: float) -> list[Action]:
-        if not self._recording():
-            return []
-        self.record.proposals.add(int(sample))
-        return self._check(now)
+        return self._note(now, lambda record: record.proposals.add(int(sample)))
 
     def end(self, now: float) -> list[Action]:
-        if not self._recording():
-            return []
-        self.record.end_at = now
-        return self._check(now)
+        return self._note(now, lambda record: setattr(record, 'end_at', now))
 
     def report(self, now: float) -> list[Action]:
-        if not self._recording():
-            return []
-        self.record.report = True
-        return self._check(now)
+        return self._note(now, lambda record: setattr(record, 'report', True))
 
     def clock_of_last_sample(self, now: float) -> list[Action]:
+        return self._note(now, lambda record: setattr(record, 'last_clock', True))
+
+    def _note(self, now: float, note) -> list[Action]:
+        """note(record) while a run is recorded, then whether the record is complete."""
         if not self._recording():
             return []
-        self.record.last_clock = True
+        note(self.record)
         return self._check(now)
 
     def _check(self, now: float) -> list[Action]:

@@ -45,6 +45,15 @@ GOAL_STATE = {Transition.TRANSITION_CONFIGURE: 'inactive',
               Transition.TRANSITION_ACTIVE_SHUTDOWN: 'finalized'}
 
 
+def _in_unit(create):
+    """LifecycleNode's create_<entity>(kind, name, ...) with the name in the node's unit,
+    the entity tracked (destroyed at cleanup when built while configured)."""
+    def create_in_unit(self, kind, name, *args, **kwargs):
+        return self._track(create(self, kind, names.in_unit(name, self.unit), *args, **kwargs))
+    create_in_unit.__name__ = create.__name__
+    return create_in_unit
+
+
 class ManagedNode(LifecycleNode):
     _owned: list | None = None  # entities built while configured; None: not tracking
 
@@ -183,21 +192,11 @@ class ManagedNode(LifecycleNode):
             self._owned.append(entity)
         return entity
 
-    def create_publisher(self, kind, name, *args, **kwargs):
-        unit_name = names.in_unit(name, self.unit)
-        return self._track(super().create_publisher(kind, unit_name, *args, **kwargs))
-
-    def create_subscription(self, kind, name, *args, **kwargs):
-        unit_name = names.in_unit(name, self.unit)
-        return self._track(super().create_subscription(kind, unit_name, *args, **kwargs))
-
-    def create_service(self, kind, name, *args, **kwargs):
-        unit_name = names.in_unit(name, self.unit)
-        return self._track(super().create_service(kind, unit_name, *args, **kwargs))
-
-    def create_client(self, kind, name, *args, **kwargs):
-        unit_name = names.in_unit(name, self.unit)
-        return self._track(super().create_client(kind, unit_name, *args, **kwargs))
+    # publishers, subscriptions, services and clients under the unit's names, tracked
+    create_publisher = _in_unit(LifecycleNode.create_publisher)
+    create_subscription = _in_unit(LifecycleNode.create_subscription)
+    create_service = _in_unit(LifecycleNode.create_service)
+    create_client = _in_unit(LifecycleNode.create_client)
 
     def create_timer(self, *args, **kwargs):
         return self._track(super().create_timer(*args, **kwargs))

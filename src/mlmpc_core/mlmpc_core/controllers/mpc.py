@@ -65,6 +65,16 @@ def _scalar_measurement(y_k) -> float:
     return float(arr[0])
 
 
+def _changed(table_id, values, sent_id, last_values):
+    """(values to hand the solver or None, the id now sent, the values it holds): a table
+    row whose id was sent already, or whose values equal the solver's, sends nothing."""
+    if table_id == sent_id:
+        return None, sent_id, last_values
+    if np.array_equal(values, last_values):
+        return None, table_id, last_values
+    return values, table_id, values
+
+
 class MlMpc:
     """ML-MPC controller (Eq. 7) with batch-to-batch memory of u and delta u."""
 
@@ -453,20 +463,12 @@ class MlMpc:
     def _matrix_updates(self, i: int):
         """The P (and A) values to hand the solver at table row i: None when unchanged since
         the last ones it got (qp_data's values compared exactly, as the solver would see)."""
-        Px = Ax = None
-        pid = self._t_Pid[i]
-        if pid != self._sent_P:
-            cand = self._t_Px[i]
-            if not np.array_equal(cand, self._last_Px):
-                Px = self._last_Px = cand
-            self._sent_P = pid
+        Px, self._sent_P, self._last_Px = _changed(self._t_Pid[i], self._t_Px[i],
+                                                   self._sent_P, self._last_Px)
+        Ax = None
         if self.has_state_rows:
-            aid = self._t_Aid[i]
-            if aid != self._sent_A:
-                cand = self._t_Ax[i]
-                if not np.array_equal(cand, self._last_Ax):
-                    Ax = self._last_Ax = cand
-                self._sent_A = aid
+            Ax, self._sent_A, self._last_Ax = _changed(self._t_Aid[i], self._t_Ax[i],
+                                                       self._sent_A, self._last_Ax)
         return Px, Ax
 
     # ---- one sample -------------------------------------------------------------------

@@ -23,24 +23,21 @@ class Ilc(Estimator):
 
     def __init__(self, cfg):
         super().__init__(cfg)
-        ilc = cfg.learner.ilc
-        self.gain = float(ilc.gain)
-        self.q_cutoff = float(ilc.q_cutoff)
-        self.q_order = int(ilc.q_order)
-        self.u_min = float(cfg.mpc.u_min)
-        self.u_max = float(cfg.mpc.u_max)
-        self.u_init = float(cfg.mpc.u_init)
+        self.opts = cfg.learner.ilc  # the method's section
+        self.mpc = cfg.mpc  # the input bounds
 
     def initial_model(self) -> LpvModel:
         model = super().initial_model()
-        model.u_ff = np.full(self.K, float(np.clip(self.u_init, self.u_min, self.u_max)))
+        model.u_ff = np.full(self.K, float(np.clip(self.mpc.u_init, self.mpc.u_min,
+                                                   self.mpc.u_max)))
         return model
 
     def q_filter(self, v: np.ndarray) -> np.ndarray:
-        return zero_phase_lowpass(v, self.q_order, self.q_cutoff)
+        return zero_phase_lowpass(v, self.opts.q_order, self.opts.q_cutoff)
 
     def update(self, data: BatchData, model: LpvModel) -> LpvModel:
         y, _, u = self._arrays(data, model)
         e = np.asarray(data.reference, dtype=float)[:, 0] - y
-        u_ff = np.clip(self.q_filter(u + self.gain * e[1:]), self.u_min, self.u_max)
+        u_ff = np.clip(self.q_filter(u + self.opts.gain * e[1:]), self.mpc.u_min,
+                       self.mpc.u_max)
         return model.copy(batch=int(data.batch) + 1, u_ff=u_ff)

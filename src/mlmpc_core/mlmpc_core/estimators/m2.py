@@ -66,14 +66,7 @@ class Method2(Estimator):
 
     def __init__(self, cfg):
         super().__init__(cfg)
-        m2 = cfg.learner.m2
-        self.lam = float(m2.lambda_)
-        self.penalty = m2.penalty
-        self.rho = float(m2.rho)
-        self.prefilter = float(m2.prefilter_cutoff)
-        self.noise_floor = float(m2.noise_floor)
-        self.filter_order = int(m2.filter_order)
-        self.filter_cutoff = float(m2.filter_cutoff)
+        self.opts = cfg.learner.m2  # the method's section
         self.osqp_settings = dict(eps_abs=1e-9, eps_rel=1e-9, max_iter=100000,
                                   polishing=True, verbose=False)
 
@@ -89,11 +82,11 @@ class Method2(Estimator):
 
     def penalty_matrix(self, K: int):
         """D of the L1 term over gamma = [g, q_0..q_{K-1}]."""
-        if self.penalty == 'l1':
+        if self.opts.penalty == 'l1':
             return sparse.identity(K + 1, format='csc')
         D = sparse.diags([-np.ones(K - 1), np.ones(K - 1)], [0, 1], shape=(K - 1, K))
-        if self.penalty == 'fused':
-            D = sparse.vstack([D, self.rho * sparse.identity(K)])
+        if self.opts.penalty == 'fused':
+            D = sparse.vstack([D, self.opts.rho * sparse.identity(K)])
         return sparse.hstack([sparse.csc_matrix((D.shape[0], 1)), D], format='csc')
 
     def lambda_eff(self, y_raw: np.ndarray) -> float:
@@ -107,9 +100,9 @@ class Method2(Estimator):
         balance when the number of rows changes; noise_floor (degC) keeps the problem
         well-posed on noise-free data.
         """
-        frac = self.prefilter if 0.0 < self.prefilter < 1.0 else 1.0
-        sigma = max(noise_scale(y_raw) * np.sqrt(frac), self.noise_floor)
-        return self.lam * self.dt * sigma / np.sqrt(y_raw.size - 1)
+        frac = self.opts.prefilter_cutoff if 0.0 < self.opts.prefilter_cutoff < 1.0 else 1.0
+        sigma = max(noise_scale(y_raw) * np.sqrt(frac), self.opts.noise_floor)
+        return self.opts.lambda_ * self.dt * sigma / np.sqrt(y_raw.size - 1)
 
     def prefiltered(self, y: np.ndarray, u: np.ndarray):
         """Same zero-phase low-pass on T and Tj (a state-variable filter).
@@ -121,10 +114,10 @@ class Method2(Estimator):
         noisy T_k) and the noise in T_{k+1} - T_k, which otherwise biases theta upwards
         (~10 % with a proportional feedback of gain 3 at 0.1 degC).
         """
-        if not 0.0 < self.prefilter < 1.0:
+        if not 0.0 < self.opts.prefilter_cutoff < 1.0:
             return y, u
-        return (zero_phase_lowpass(y, self.filter_order, self.prefilter),
-                zero_phase_lowpass(u, self.filter_order, self.prefilter))
+        return (zero_phase_lowpass(y, self.opts.filter_order, self.opts.prefilter_cutoff),
+                zero_phase_lowpass(u, self.opts.filter_order, self.opts.prefilter_cutoff))
 
     def solve_qp(self, y: np.ndarray, u: np.ndarray, lam_eff: float):
         """gamma = [g, q] minimising ||A gamma - b||^2 + lam_eff ||D gamma||_1 (OSQP)."""
@@ -160,6 +153,6 @@ class Method2(Estimator):
         g, q, _ = self.solve_qp(y, u, self.lambda_eff(y_raw))
         theta = float(np.clip(theta_from_bilinear(g, self.dt), self.theta_min, self.theta_max))
         d_raw = q * bilinear_d_factor(theta, self.dt)
-        d_hat = zero_phase_lowpass(d_raw, self.filter_order, self.filter_cutoff)
+        d_hat = zero_phase_lowpass(d_raw, self.opts.filter_order, self.opts.filter_cutoff)
         return LpvModel(batch=int(data.batch) + 1, theta_hat=np.full(self.K, theta),
                         d_hat=d_hat, theta_known=False)

@@ -75,26 +75,22 @@ class Method3(Estimator):
 
     def __init__(self, cfg):
         super().__init__(cfg)
-        m3 = cfg.learner.m3
-        self.gamma_theta = float(m3.gamma_theta)
-        self.lambda_d = float(m3.lambda_d)
-        self.eps = float(m3.eps)
-        self.smooth_cutoff = float(m3.smooth_cutoff)
+        self.opts = cfg.learner.m3  # the method's section
         self.smooth_order = 2
 
     def d_increment(self, ebar, theta):
         a, bd = zoh_coefficients(theta, self.dt)
         raw = (ebar[1:] - a * ebar[:-1]) / bd
-        return zero_phase_lowpass(raw, self.smooth_order, self.smooth_cutoff)
+        return zero_phase_lowpass(raw, self.smooth_order, self.opts.smooth_cutoff)
 
     def update(self, data: BatchData, model: LpvModel) -> LpvModel:
         y, _, u = self._arrays(data, model)
         theta, d = model.theta_hat, model.d_hat
         ebar, _ = prediction_error(y, u, theta, d, self.dt)
         direction = theta_direction(y, u, theta, d, self.dt)
-        theta_new = theta + self.gamma_theta * proj(theta, direction, self.theta_min,
-                                                     self.theta_max, self.eps)
+        theta_new = theta + self.opts.gamma_theta * proj(theta, direction, self.theta_min,
+                                                     self.theta_max, self.opts.eps)
         theta_new = np.clip(theta_new, self.theta_min, self.theta_max)
-        d_new = d + self.lambda_d * self.d_increment(ebar, theta)
+        d_new = d + self.opts.lambda_d * self.d_increment(ebar, theta)
         return LpvModel(batch=int(data.batch) + 1, theta_hat=theta_new, d_hat=d_new,
                         theta_known=False)

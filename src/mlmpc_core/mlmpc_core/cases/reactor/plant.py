@@ -12,11 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from ...data import Measurement
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
+from ...plants.zoh import zoh_step
 
 KELVIN = 273.15
 
@@ -116,16 +116,12 @@ class ReactorPlant:
     def step(self, u) -> Measurement:
         check_next_sample(self)
         tj = one_finite_input(u, 'reactor input')
-        p, theta = self.p, self.theta
-        sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k], method=self.method,
-                        jac=reactor_jacobian, args=(tj, theta, p),
-                        rtol=p.rtol, atol=p.atol)
-        if not sol.success:
-            raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
-                               f'{self.k}: {sol.message}')
+        x_next = zoh_step(reactor_rhs, reactor_jacobian, self._x_true[self.k], self.dt,
+                          (tj, self.theta, self.p), method=self.method, rtol=self.p.rtol,
+                          atol=self.p.atol, where=f'batch {self.batch} sample {self.k}')
         self._u[self.k] = tj
         self.k += 1
-        self._x_true[self.k] = sol.y[:, -1]
+        self._x_true[self.k] = x_next
         return self._measure()
 
     def truth(self, batch: int) -> dict:
