@@ -202,12 +202,11 @@ def test_method1_recovers_the_plants_theta_and_d_from_noise_free_data():
 
 
 def test_config_refuses_unknown_parameters_and_methods():
-    with pytest.raises(ConfigError, match='cott_macchietto.params.k99'):
-        load_config(CONFIG, ['cott_macchietto.params={k99: 1.0}'])
-    with pytest.raises(ConfigError, match='fouling_schedule'):
-        load_config(CONFIG, ['cott_macchietto.fouling_schedule={2: 0.9}'])
-    with pytest.raises(ConfigError, match='learner.method'):
-        load_config(CONFIG, ['learner.method=m4'])
+    for override, key in (('cott_macchietto.params={k99: 1.0}', 'cott_macchietto.params.k99'),
+                          ('cott_macchietto.fouling_schedule={2: 0.9}', 'fouling_schedule'),
+                          ('learner.method=m4', 'learner.method')):
+        with pytest.raises(ConfigError, match=key):
+            load_config(CONFIG, [override])
     # the generic exact-model bound applies: the case gives its model (exact_model)
     assert load_config(CONFIG, ['learner.method=nmpc']).learner.method == 'nmpc'
 

@@ -94,11 +94,8 @@ class TankCase(CaseStudy):
         'reference': {'points': [[0.0, 20.0], [20.0, 30.0], [80.0, 30.0]]},
         'mpc': {'Q': 1.0e6, 'R': 1.0e6, 'P': 1.0e6, 'u_min': 10.0, 'u_max': 50.0,
                 'du_min': -1.0, 'du_max': 1.0, 'Du_min': -10.0, 'Du_max': 10.0,
-                'u_init': 20.0, 'inaccurate_tol': 1e-4,
-                'adaptation': {'meas_std': 0.1, 'model_std': 0.01, 'theta_std0': 0.05,
-                               'theta_walk': 1.0e-4, 'apply_tol': 1.0e-3}},
-        'learner': {'theta_hat0': 3.0, 'theta_max': 5.0, 'm2': {'noise_floor': 0.01},
-                    'm3': {'gamma_theta': 0.1, 'eps': 0.01}},
+                'u_init': 20.0, 'inaccurate_tol': 1e-4},
+        'learner': {'theta_hat0': 3.0, 'theta_max': 5.0, 'm2': {'noise_floor': 0.01}},
         'nmpc': {'tol': 1e-3},
     }
     methods = ('m1', 'm2', 'none', 'nmpc')

@@ -63,12 +63,7 @@ def watcher():
 def baseline(tmp_path_factory, watcher):
     """The undisturbed run: B_STRAYS batches, same seed, same node parameters."""
     out = tmp_path_factory.mktemp('baseline') / 'run'
-    run = Campaign(out, batches=B_STRAYS, params=PARAMS)
-    try:
-        code = run.wait(120)
-    finally:
-        run.end()
-    assert code == 0, run.output
+    _run_to_end(Campaign(out, batches=B_STRAYS, params=PARAMS))
     entries = summary_entries(out)
     assert [e['batch'] for e in entries] == list(range(1, B_STRAYS + 1))
     for e in entries:  # nothing happened, and the record says so
@@ -118,6 +113,27 @@ def _faults(entry, kind) -> list[dict]:
     return [f for f in entry['faults'] if f['kind'] == kind]
 
 
+def _run_to_end(run: Campaign, wait_s: float = 120) -> None:
+    """Waits for a campaign that must complete (exit 0), its launcher ended either way."""
+    try:
+        code = run.wait(wait_s)
+    finally:
+        run.end()
+    assert code == 0, run.output
+
+
+def _killed_run(watcher, out, node: str, wait_s: float, *options):
+    """A campaign into `out` whose `node` is SIGKILLed at HIT_BATCH, HIT_SAMPLE: (the run,
+    the killed PID, the sample heard as it died, the launcher's exit code)."""
+    run = Campaign(out, *options, batches=B, params=PARAMS)
+    try:
+        pid, heard, _ = kill_node_at(watcher, run, node, HIT_BATCH, HIT_SAMPLE)
+        code = run.wait(wait_s)
+    finally:
+        run.end()
+    return run, pid, heard, code
+
+
 def _no_node_left(run: Campaign) -> None:
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and any(pid_alive(p) for p in run.node_pids):
@@ -137,12 +153,7 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
     batch runs again from the same model and memory, so every error_norm is the
     undisturbed run's."""
     out = tmp_path / 'run'
-    run = Campaign(out, batches=B, params=PARAMS)
-    try:
-        pid, heard, _ = kill_node_at(watcher, run, node, HIT_BATCH, HIT_SAMPLE)
-        code = run.wait(120)
-    finally:
-        run.end()
+    run, pid, heard, code = _killed_run(watcher, out, node, 120)
     assert code == 0, run.output
     assert f"node '{node}' (pid {pid}) exited with code -9: restarting in 0.5 s" in run.output
     _no_node_left(run)
@@ -212,12 +223,7 @@ def test_sigkill_without_respawn_fails_and_resume_completes(node, watcher, basel
     folder completes it: the finished batch's files keep their bytes and its entry, the cut
     batch runs again as attempt 2, and every error_norm is the uninterrupted run's."""
     out = tmp_path / 'run'
-    run = Campaign(out, '--no-respawn', batches=B, params=PARAMS)
-    try:
-        pid, heard, _ = kill_node_at(watcher, run, node, HIT_BATCH, HIT_SAMPLE)
-        code = run.wait(60)
-    finally:
-        run.end()
+    run, pid, _, code = _killed_run(watcher, out, node, 60, '--no-respawn')
     assert code == 1, run.output
     assert f"node '{node}' (pid {pid}) exited with code -9" in run.output
     assert 'campaign failed' in run.output
@@ -518,12 +524,7 @@ def test_full_disk_fails_clearly_and_the_folder_resumes_once_there_is_room(basel
     assert len(notes) == len(set(notes)) == len(attempts) == 3, (notes, attempts)
     assert set(notes) == set(attempts)
 
-    resume = Campaign(out, '--resume', batches=None)
-    try:
-        code = resume.wait(120)
-    finally:
-        resume.end()
-    assert code == 0, resume.output
+    _run_to_end(Campaign(out, '--resume', batches=None))
     entries = summary_entries(out)
     assert [(e['batch'], e['attempt']) for e in entries] == [(1, 5), (2, 1), (3, 1)]
     assert [f['log'] for f in _faults(entries[0], 'aborted_attempt')][:3] == attempts

@@ -33,12 +33,11 @@ def test_config_rbd_and_reactor_defaults_untouched():
     assert ic14 == {'n_acid0': 19.0, 'n_glycol0': 19.0, 'n_water0': 0.0, 'T0': 373.0}
     reactor = load_config(REPO / 'config' / 'reactor_m1.yaml')
     assert reactor.plant.kind == 'reactor' and reactor.plant.dt == 0.2
-    with pytest.raises(ConfigError, match='ic_schedule'):
-        load_config(CFG, ['rbd.ic_schedule={3: {T_zero: 380}}'])
-    with pytest.raises(ConfigError, match='plant.kind'):
-        load_config(CFG, ['plant.kind=column'])
-    with pytest.raises(ConfigError, match='learner.method'):
-        load_config(CFG, ['learner.method=m2'])
+    for override, key in (('rbd.ic_schedule={3: {T_zero: 380}}', 'ic_schedule'),
+                          ('plant.kind=column', 'plant.kind'),
+                          ('learner.method=m2', 'learner.method')):
+        with pytest.raises(ConfigError, match=key):
+            load_config(CFG, [override])
 
 
 def test_input_gain_form_equals_reactor_form():

@@ -49,22 +49,33 @@ def test_the_generic_defaults_hold_no_process_units():
     assert {'plant.dt', 'plant.batch_minutes', 'mpc.u_min', 'mpc.u_max', 'mpc.Q',
             'mpc.u_init', 'learner.theta_hat0', 'learner.theta_max'} <= required
     assert generic_defaults()['reference']['points'] is None
+    assert generic_defaults()['mpc']['adaptation']['meas_std'] is None
     for kind in CASES:
         assert not set(_required(default_dict(kind))), kind
 
 
-def test_a_case_that_omits_a_required_key_is_refused_naming_it():
+def test_a_case_that_omits_a_key_in_its_units_is_refused_naming_it():
     base = type(case_study.get_case('cott_macchietto'))
 
     class Partial(base):
         name = 'partial'
-        generic_defaults = {k: v for k, v in base.generic_defaults.items() if k != 'nmpc'}
+        generic_defaults = {k: v for k, v in base.generic_defaults.items()
+                            if k not in ('plant', 'nmpc')}
     case_study._LOADED['partial'] = Partial()
     try:
-        with pytest.raises(ConfigError, match=r"'nmpc\.tol' has no generic default: "
+        # every campaign reads the sample time: no generic value, refused at once
+        with pytest.raises(ConfigError, match=r"'plant\.dt' has no generic default: "
                                               r"case study 'partial'"):
             load_config(None, ['plant.kind=partial'])
-        assert load_config(None, ['plant.kind=partial', 'nmpc.tol=0.01']).nmpc.tol == 0.01
+        given = ['plant.kind=partial', 'plant.dt=0.5', 'plant.batch_minutes=120.0']
+        assert load_config(None, given).nmpc.tol is None  # only the nmpc bound reads it
+        with pytest.raises(ConfigError, match=r"'nmpc\.tol' must be given .* for "
+                                              r"learner.method nmpc: case study 'partial'"):
+            load_config(None, given + ['learner.method=nmpc'])
+        assert load_config(None, given + ['learner.method=nmpc', 'nmpc.tol=0.01']).nmpc.tol \
+            == 0.01
+        with pytest.raises(ConfigError, match=r"'mpc\.adaptation\.meas_std' must be given"):
+            load_config(None, given + ['mpc.online_adaptation=true'])
     finally:
         case_study._LOADED.pop('partial')
 
@@ -101,6 +112,9 @@ def test_the_method_table_owns_every_method():
     adaptive = {m for m, spec in methods.METHODS.items() if spec.adapts}
     assert adaptive == {'m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'none'}
     assert [m for m, spec in methods.METHODS.items() if spec.needs_u_ff] == ['ilc']
+    for spec in methods.METHODS.values():  # what a method needs is a real config key
+        cfg = load_config()
+        assert all(cfg.value(key) is not None for key in spec.needs), spec.name
 
 
 def test_a_new_method_is_one_table_entry(monkeypatch):

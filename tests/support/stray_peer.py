@@ -168,14 +168,20 @@ class StrayPeer(Node):
             self.error = f'could not capture {missing} before striking'
         return not missing
 
+    def _strike_begins(self, name: str) -> bool:
+        """Marks strike `name` done now; False (and the error said) if the peer is not
+        wired to the graph yet."""
+        self.done[name] = True
+        self.struck_wall[name] = time.time()
+        why = self._ready()
+        if why:
+            self.error = f'{name}: not wired: {why}'
+        return not why
+
     def strike_gap(self) -> None:
         """Between batch `past` and the next: starts for the next batch before the learner
         asks for it, forged samples of its first sample, a forged model."""
-        self.done['gap'] = True
-        self.struck_wall['gap'] = time.time()
-        why = self._ready()
-        if why:
-            self.error = f'gap: not wired: {why}'
+        if not self._strike_begins('gap'):
             return
         nxt = self.past + 1
         self.call_start('gap: unsigned start of the next batch (early)', 'gap',
@@ -207,11 +213,7 @@ class StrayPeer(Node):
 
     def strike_mid(self, heard: Measurement) -> None:
         """Mid-batch `burst`, as its sample `at_sample` is heard."""
-        self.done['mid'] = True
-        self.struck_wall['mid'] = time.time()
-        why = self._ready()
-        if why:
-            self.error = f'mid: not wired: {why}'
+        if not self._strike_begins('mid'):
             return
         b, k, K = self.burst, int(heard.sample), self.K
         nxt = k + 1

@@ -65,9 +65,6 @@ GENERIC_DEFAULTS: dict = {
         'Du_min': -50.0, 'Du_max': 50.0,  # degC, batch to batch
         'u_init': 20.0,
         'inaccurate_tol': 1e-4,  # degC
-        # within-batch adaptation: the batch reactor's levels (degC, 1/min), as for Eq. 15
-        'adaptation': {'meas_std': 0.1, 'model_std': 0.01, 'theta_std0': 0.05,
-                       'theta_walk': 1.0e-4, 'apply_tol': 1.0e-3},
     },
     'learner': {'theta_hat0': 1.0,  # 1/min, poorly chosen on purpose (plant: 0.0875 .. 0.092)
                 'theta_max': 5.0,  # 1/min

@@ -49,19 +49,22 @@ class Method:
     adapts: bool = True  # the ML-MPC on theta_hat: mpc.online_adaptation may correct it
     needs_u_ff: bool = False  # a model for it must carry the feed-forward u_ff
     needs_exact_model: bool = False  # the case study must offer CaseStudy.exact_model
+    needs: tuple = ()  # config keys in the process's units it reads (no generic value)
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method('m1', _mlmpc, _estimator('Method1')),
     Method('m1_ls', _mlmpc, _estimator('Method1LeastSquares')),
-    Method('m2', _mlmpc, _estimator('Method2')),
-    Method('m3', _mlmpc, _estimator('Method3')),
+    Method('m2', _mlmpc, _estimator('Method2'), needs=('learner.m2.noise_floor',)),
+    Method('m3', _mlmpc, _estimator('Method3'),
+           needs=('learner.m3.gamma_theta', 'learner.m3.eps')),
     Method('ilmpc', _mlmpc, _estimator('IlMpc')),
     Method('none', _mlmpc, _estimator('NoLearning')),
     # applies the learned feed-forward: no theta_hat to correct
     Method('ilc', _ilc_feedforward, _estimator('Ilc'), adapts=False, needs_u_ff=True),
     # the plant's own model and true theta: nothing to learn or correct
-    Method('nmpc', _nmpc, _exact_model_learner, adapts=False, needs_exact_model=True),
+    Method('nmpc', _nmpc, _exact_model_learner, adapts=False, needs_exact_model=True,
+           needs=('nmpc.tol',)),
 )}
 
 

@@ -93,11 +93,23 @@ class Settings:
             raise ConfigError(f"config key 'learner.method': {method} needs an exact model, "
                               f'and case study {case.name!r} lists {method} without one '
                               '(CaseStudy.exact_model)')
+        for dotted in METHODS[method].needs:
+            if self.value(dotted) is None:
+                raise ConfigError(f'config key {dotted!r} must be given (in the process\'s '
+                                  f'units) for learner.method {method}: case study '
+                                  f'{case.name!r} gives no value')
         if self.mpc.online_adaptation and not METHODS[method].adapts:
             adaptive = ', '.join(m.name for m in METHODS.values() if m.adapts)
             raise ConfigError("config key 'mpc.online_adaptation' works with learner.method "
                               f'{adaptive}, got {method!r}')
         case.check(self)
+
+    def value(self, dotted: str):
+        """The value of a dotted key, e.g. 'learner.m2.noise_floor'."""
+        node = self.to_dict()
+        for part in dotted.split('.'):
+            node = node[part]
+        return node
 
     def to_dict(self) -> dict:
         """The resolved config as a file holds it (what each node reads, summary.json)."""

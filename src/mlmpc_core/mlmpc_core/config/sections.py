@@ -1,8 +1,9 @@
 """The generic config sections, each a frozen dataclass that checks itself.
 
 A key in the units of a process (bounds, weights, the initial theta_hat, a noise level)
-has no generic default (REQUIRED): each case study gives its own in
-`CaseStudy.generic_defaults`, so nothing here is one process's.
+has no generic default: REQUIRED where every campaign reads it, null where only a method
+(methods.Method.needs) or the within-batch adaptation does, and refused then. Each case
+study gives its own in `CaseStudy.generic_defaults`, so nothing here is one process's.
 """
 from __future__ import annotations
 
@@ -66,11 +67,13 @@ class OsqpSettings(Section):
 @section
 class AdaptationSettings(Section):
     """Within-batch correction of theta_hat from the batch's own measurements
-    (adaptation.py). The noise and walk levels are in the process's units."""
-    meas_std: float = setting(REQUIRED, positive=True)  # the sensor's noise
-    model_std: float = setting(REQUIRED, positive=True)  # per sample, model error besides theta
-    theta_std0: float = setting(REQUIRED, positive=True)  # 1/min, prior std at batch start
-    theta_walk: float = setting(REQUIRED, nonneg=True)  # 1/min per sample, random walk
+    (adaptation.py). The noise and walk levels are in the process's units: null (no
+    generic value) is refused once mpc.online_adaptation is on."""
+    UNIT_KEYS = ('meas_std', 'model_std', 'theta_std0', 'theta_walk', 'apply_tol')
+    meas_std: float | None = setting(None, positive=True)  # the sensor's noise
+    model_std: float | None = setting(None, positive=True)  # per sample, besides theta
+    theta_std0: float | None = setting(None, positive=True)  # 1/min, prior std at batch start
+    theta_walk: float | None = setting(None, nonneg=True)  # 1/min per sample, random walk
     max_rel: float = setting(0.7, positive=True)  # |correction| <= this times mean theta_hat
     # applied only if beyond z_apply posterior std and dead_rel times mean theta_hat, while
     # the model explains the data (mean innovation^2 / its variance over ~window samples
@@ -82,7 +85,7 @@ class AdaptationSettings(Section):
     # samples in a row the data must show it before it is applied: a step of theta
     # persists, a noise excursion across the threshold lasts 1-3 samples
     persist: int = setting(5, positive=True)
-    apply_tol: float = setting(REQUIRED, nonneg=True)  # 1/min, change passed on to the QP
+    apply_tol: float | None = setting(None, nonneg=True)  # 1/min, change passed to the QP
 
 
 @section
@@ -126,6 +129,12 @@ class MpcSettings(Section):
         if not self.Du_min <= 0.0 <= self.Du_max:
             raise ConfigError(f"config keys '{path}.Du_min' <= 0 <= '{path}.Du_max' are needed "
                               '(repeating the previous batch must be allowed)')
+        if self.online_adaptation:
+            for key in AdaptationSettings.UNIT_KEYS:
+                if getattr(self.adaptation, key) is None:
+                    raise ConfigError(f"config key '{path}.adaptation.{key}' must be given "
+                                      f"(in the process's units) when '{path}.online_"
+                                      "adaptation' is on")
 
 
 @section
@@ -149,7 +158,7 @@ class M2Settings(Section):
     lambda_: float = setting(30.0, nonneg=True, key='lambda')
     penalty: Literal['fused', 'tv', 'l1'] = 'fused'
     rho: float = setting(0.1, nonneg=True)
-    noise_floor: float = setting(REQUIRED, positive=True)  # output units
+    noise_floor: float | None = setting(None, positive=True)  # output units; m2 needs it
     prefilter_cutoff: float = setting(0.2, positive=True)
     filter_order: int = setting(2, positive=True)
     filter_cutoff: float = setting(0.1, positive=True)
@@ -162,9 +171,9 @@ class M2Settings(Section):
 
 @section
 class M3Settings(Section):
-    gamma_theta: float = setting(REQUIRED, nonneg=True)  # 1/(y unit^2 min^2)
+    gamma_theta: float | None = setting(None, nonneg=True)  # 1/(y unit^2 min^2); m3 needs it
     lambda_d: float = setting(0.25, nonneg=True)
-    eps: float = setting(REQUIRED, positive=True)  # 1/min, the projection's boundary layer
+    eps: float | None = setting(None, positive=True)  # 1/min, the projection's boundary layer
     smooth_cutoff: float = setting(0.1, positive=True)
 
 
@@ -224,7 +233,7 @@ class NmpcSettings(Section):
     """The exact-model bound (controllers/nmpc.py): successive linearisation."""
     substeps: int = setting(4, positive=True)  # RK4 steps per sample
     max_iter: int = setting(5, positive=True)  # linearise-and-solve iterations per sample
-    tol: float = setting(REQUIRED, positive=True)  # output units; stop below this change
+    tol: float | None = setting(None, positive=True)  # output units; stop below this change
 
 
 @section
