@@ -89,6 +89,9 @@ class RbdCase(CaseStudy):
             'Du_min': -150.0, 'Du_max': 150.0,  # kW, batch to batch
             'u_init': 0.0,
             'inaccurate_tol': 1e-4,  # K
+            # within-batch adaptation: the reactor's levels, not tuned for the column
+            'adaptation': {'meas_std': 0.1, 'model_std': 0.01, 'theta_std0': 0.05,
+                           'theta_walk': 1.0e-4, 'apply_tol': 1.0e-3},
         },
         # 1/min, poorly chosen on purpose (plant: 0 .. ~0.003)
         'learner': {'theta_hat0': 0.05, 'theta_max': 1.0},
