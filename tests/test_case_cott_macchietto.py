@@ -92,18 +92,23 @@ def bounds():
     return {'clean': e[1], 'fouled': e[2]}
 
 
-def test_the_case_is_registered_and_its_card_lists_every_parameter():
-    model = _cm()[0]
-    assert 'cott_macchietto' in available()
-    case = get_case('cott_macchietto')
-    card = Path(case.model_card).read_text()
+def card_rows(n_cells: int) -> dict[str, list[str]]:
+    """The model card's table rows of n_cells cells, by each name in the first cell."""
+    card = Path(get_case('cott_macchietto').model_card).read_text()
     rows = {}
     for line in card.splitlines():
         cells = [c.strip() for c in line.strip().strip('|').split('|')]
-        if line.startswith('|') and len(cells) == 5:
+        if line.startswith('|') and len(cells) == n_cells:
             for name in cells[0].split(','):
                 rows[name.strip()] = cells
-    statuses = ('checked', 'consistent', 'recalled', 'ours')
+    return rows
+
+
+def test_the_case_is_registered_and_its_card_lists_every_parameter():
+    model = _cm()[0]
+    assert 'cott_macchietto' in available()
+    rows = card_rows(5)
+    statuses = ('checked', 'consistent', 'as reproduced', 'ours')
     for name, (value, unit, _) in model.PARAMETERS.items():
         assert name in rows, f'{name} missing from the model card'
         cells = rows[name]
@@ -111,6 +116,19 @@ def test_the_case_is_registered_and_its_card_lists_every_parameter():
         assert any(s in cells[4] for s in statuses), (name, cells)
         listed = [float(v) for v in cells[1].split(',')]
         assert value in listed, (name, value, cells)
+
+
+def test_the_cards_comparison_with_the_code_reproduction_is_the_models():
+    """Every parameter is in the card's comparison table with its value here, and a row
+    says 'yes' exactly where the two numbers are equal (only U differs)."""
+    model = _cm()[0]
+    rows = card_rows(6)
+    for name, (value, unit, _) in model.PARAMETERS.items():
+        assert name in rows, f'{name} missing from the comparison table'
+        _, here, _, there, unit_here, same = rows[name]
+        assert (float(here), unit_here) == (value, unit), (name, rows[name])
+        assert same == ('yes' if float(there) == value else 'no'), (name, rows[name])
+    assert [n for n in model.PARAMETERS if rows[n][5] == 'no'] == ['U']
 
 
 def test_the_published_jacket_reproduces_the_reproductions_derived_numbers():
