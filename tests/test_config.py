@@ -73,11 +73,34 @@ def test_theta_schedule_mapping():
     assert [cfg.theta_for_batch(b) for b in range(1, 7)] == [0.1, 0.1, 0.2, 0.2, 0.3, 0.3]
 
 
+# campaign files whose name is not <kind>_<method>.yaml: (plant.kind, learner.method)
+NAMED_OTHERWISE = {'cott_macchietto': ('cott_macchietto', 'm1')}
+
+
 def test_config_files_load():
-    for f in sorted((REPO / 'config').glob('reactor_*.yaml')):
+    files = sorted((REPO / 'config').glob('*.yaml'))
+    assert {'reactor_default', 'rbd_m1', 'cott_macchietto'} <= {f.stem for f in files}
+    for f in files:
         cfg = load_config(f)
-        method = f.stem.split('_', 1)[1]
-        assert cfg.learner.method == ('m1' if method == 'default' else method), f
+        kind, method = NAMED_OTHERWISE.get(f.stem) or f.stem.split('_', 1)
+        if method == 'default':
+            method = 'm1'
+        assert (cfg.plant.kind, cfg.learner.method) == (kind, method), f
+
+
+def test_deployment_files_load():
+    """config/deployments/ holds deployment files (the campaign's --deployment), read by
+    the deployment loader: each places every node of the graph, or runs a fleet."""
+    from mlmpc_bringup.deployment import load
+    from mlmpc_ros.names import ROLES
+    files = sorted((REPO / 'config' / 'deployments').glob('*.yaml'))
+    assert {'three_hosts', 'fleet_three_hosts'} <= {f.stem for f in files}
+    for f in files:
+        dep = load(f, list(ROLES))
+        assert dep.placed or dep.fleet is not None, f
+        if dep.placed:
+            assert sorted(n for nodes in dep.hosts.values() for n in nodes) == sorted(ROLES), f
+        assert (dep.fleet is not None) == f.stem.startswith('fleet_'), f
 
 
 def test_script_exits_2_naming_the_key(tmp_path):
