@@ -6,6 +6,9 @@ from pathlib import Path
 
 _domain_ctx = None
 
+# runs several test files read, computed once per run (the `shared` fixture)
+pytest_plugins = ['support.campaigns']
+
 
 def pytest_configure(config):
     """Reserve a ROS_DOMAIN_ID for this run before anything creates an rclpy context.

@@ -6,13 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError, load_config
 from mlmpc_core.data import LpvModel
 from mlmpc_core.methods import make_learner
 from mlmpc_core.cases.rbd.method1 import Method1Rbd, nominal_alpha
 from mlmpc_core.controllers.mpc import MlMpc
-from mlmpc_core.plants import make_plant
 from mlmpc_core.cases.rbd.plant import initial_conditions
 
 REPO = Path(__file__).resolve().parents[1]
@@ -58,15 +56,10 @@ def test_input_gain_form_equals_reactor_form():
 
 
 @pytest.fixture(scope='module')
-def one_batch():
-    cfg = load_config(CFG, ['rbd.noise_std=0.0'])
-    plant = make_plant(cfg)
-    ms = [plant.start_batch(1)]
-    from mlmpc_core.cases.rbd.reference import load_reference
-    ref = load_reference()
-    for k in range(plant.n_samples):
-        ms.append(plant.step([ref['Q'][k]]))
-    return cfg, plant, ms
+def one_batch(shared):
+    """A noise-free open-loop batch on the optimal Q profile (also test_rbd_physics')."""
+    run = shared.rbd_open_loop_batch()
+    return load_config(CFG, ['rbd.noise_std=0.0']), run['plant'], run['ms']
 
 
 def test_method1_rbd_recovers_plant_terms(one_batch):
@@ -94,33 +87,34 @@ def test_method1_rbd_recovers_plant_terms(one_batch):
     assert m2.batch == 2 and m2.theta_hat.shape == (K,)
 
 
-def test_short_campaign_outputs(tmp_path):
-    cfg = load_config(CFG, ['batches=2', 'plant.batch_minutes=120.0'])
-    entries = run_offline(cfg, tmp_path)
-    assert [e['batch'] for e in entries] == [1, 2]
-    doc = json.loads((tmp_path / 'summary.json').read_text())
+@pytest.fixture(scope='module')
+def campaign15(shared):
+    """The campaign of config/rbd_m1.yaml as an offline run of it writes it: (its folder,
+    its entries)."""
+    return shared.campaign(CFG)
+
+
+def test_campaign_outputs(campaign15):
+    out, entries = campaign15
+    assert [e['batch'] for e in entries] == list(range(1, 16))
+    doc = json.loads((out / 'summary.json').read_text())
     assert doc['config']['plant']['kind'] == 'rbd'
     assert 'b_hat' in doc['batches'][1]
-    with np.load(tmp_path / 'trajectories' / 'batch_002.npz') as z:
-        assert z['y'].shape == (61, 1) and z['u'].shape == (60, 1) and z['x'].shape[1] == 17
+    cfg = load_config(CFG)
+    with np.load(out / 'trajectories' / 'batch_002.npz') as z:
+        assert z['y'].shape == (171, 1) and z['u'].shape == (170, 1) and z['x'].shape[1] == 17
         for key in ('b_hat', 'true_alpha', 'true_theta_traj', 'true_water', 'd'):
-            assert z[key].shape[0] >= 60, key
+            assert z[key].shape[0] >= 170, key
         assert np.all(z['u'] >= cfg.mpc.u_min - 1e-9)
         assert np.all(z['u'] <= cfg.mpc.u_max + 1e-9)
     for name in ('error_norm.png', 'rbd_tracking.png', 'rbd_inputs.png', 'rbd_water.png',
                  'rbd_model.png'):
-        assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC, name
-
-
-@pytest.fixture(scope='module')
-def campaign15(tmp_path_factory):
-    out = tmp_path_factory.mktemp('rbd15')
-    cfg = load_config(CFG, ['output.figures=false'])
-    return run_offline(cfg, out)
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC, name
 
 
 def test_fifteen_batch_campaign_criteria(campaign15):
-    e = [x['error_norm'] for x in campaign15]
+    entries = campaign15[1]
+    e = [x['error_norm'] for x in entries]
     assert len(e) == 15
     assert e[0] > e[1] > e[2]  # falls over batches 1-3
     # jumps at the initial-condition changes (batch 11, 14)
@@ -129,4 +123,4 @@ def test_fifteen_batch_campaign_criteria(campaign15):
     # back within 20 % of the pre-change level within 2 batches
     assert min(e[11], e[12]) <= 1.2 * e[9]
     assert e[14] <= 1.2 * e[12]
-    assert all(x['fallback_count'] == 0 for x in campaign15)
+    assert all(x['fallback_count'] == 0 for x in entries)

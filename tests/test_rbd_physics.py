@@ -1,11 +1,9 @@
-"""Physics of the RBD plant: stoichiometry, thermodynamics, balances, extents, speed."""
-import time
-
+"""Physics of the RBD plant: stoichiometry, thermodynamics, balances, extents, one whole
+batch. (Its speed is measured by scripts/benchmark_rbd.py, not here.)"""
 import numpy as np
 import pytest
 
 from mlmpc_core.config import load_config
-from mlmpc_core.plants import make_plant
 from mlmpc_core.cases.rbd import extents
 from mlmpc_core.cases.rbd.column import I_ND, I_NR, I_NT, I_TR, I_XM, I_XR, N_TRAYS, NV, RbdColumn
 from mlmpc_core.cases.rbd.kinetics import INVARIANTS, STOICH, Kinetics
@@ -25,19 +23,12 @@ def cfg(*over):
 
 
 @pytest.fixture(scope='module')
-def batch():
-    """One open-loop batch on the optimal Q and reflux profiles (Fig. 19-20)."""
-    c = cfg('rbd.noise_std=0.0')
-    plant = make_plant(c)
-    ref = load_reference()
-    Q = np.interp((np.arange(plant.n_samples) + 0.5) * plant.dt_s, ref['t_s'][:-1], ref['Q'])
-    t0 = time.perf_counter()
-    ms = [plant.start_batch(1)]
-    for k in range(plant.n_samples):
-        ms.append(plant.step([Q[k]]))
-    wall = time.perf_counter() - t0
-    return {'plant': plant, 'Y': plant._Y.copy(), 'x': np.array([m.x for m in ms]),
-            'wall': wall, 'Q': Q}
+def batch(shared):
+    """One open-loop batch on the optimal Q and reflux profiles (Fig. 19-20), noise-free."""
+    run = shared.rbd_open_loop_batch()
+    plant = run['plant']
+    return {'plant': plant, 'Y': plant._Y.copy(), 'x': np.array([m.x for m in run['ms']]),
+            'Q': run['Q']}
 
 
 def test_stoichiometry_rank_and_invariants():
@@ -208,7 +199,18 @@ def test_kinetics_arrhenius():
     assert np.allclose(kin.k(np.array(kin.T_ref)), kin.k_ref)
 
 
-def test_speed_at_least_1000x_real_time(batch):
-    sim_s = batch['plant'].n_samples * batch['plant'].dt_s
-    assert sim_s >= 20000.0
-    assert batch['wall'] < sim_s / 1000.0, f"{batch['wall']:.1f} s wall for {sim_s:.0f} s"
+def test_the_whole_batch_is_computed_finite_and_physical(batch):
+    """All 170 samples (20,400 s) are integrated: every state finite, every holdup of
+    reactor, trays and drum non-negative, T from the charge's 373 K to below 500 K, and
+    within 3 K of the stored optimal trajectory (data/rbd_reference.npz; 2.0 K measured:
+    Q here is interpolated at the sample midpoints, so at the 4 samples that straddle an
+    interval edge it is the mean of two intervals' Q)."""
+    plant, Y, x = batch['plant'], batch['Y'], batch['x']
+    assert plant.n_samples == 170 and plant.n_samples * plant.dt_s == 20400.0
+    assert Y.shape == (171, 38) and x.shape[0] == 171
+    assert np.isfinite(Y).all() and np.isfinite(x).all()
+    holdups = np.concatenate([Y[:, I_NR], Y[:, I_NT], Y[:, I_ND]], axis=1)
+    assert holdups.min() > -1e-9, holdups.min()
+    T = Y[:, I_TR]
+    assert T.min() == pytest.approx(373.0) and T.max() < 500.0
+    assert np.abs(T - load_reference()['T']).max() < 3.0

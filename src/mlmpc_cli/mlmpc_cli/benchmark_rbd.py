@@ -1,5 +1,6 @@
 """Wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
-the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample).
+the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample), and
+its real-time factor against the target of at least 1000x (under 20.4 s per batch).
 
     mlmpc-benchmark-rbd [--repeat 3]
 """
@@ -15,6 +16,9 @@ from mlmpc_core.config import load_config
 from mlmpc_core.plants import make_plant
 
 from .common import checkout
+
+
+TARGET_FACTOR = 1000.0  # simulated seconds per wall second
 
 
 def main(argv=None):
@@ -39,6 +43,9 @@ def main(argv=None):
           f'(min {min(walls):.2f}, max {max(walls):.2f}) over {args.repeat} runs, '
           f'{sim / w:.0f}x real time, {int(np.median(nfevs))} RHS calls per batch '
           f'(vectorised Jacobian columns count once), load average {os.getloadavg()[0]:.2f}')
+    print(f'real-time factor {sim / w:.0f}x (median): target >= {TARGET_FACTOR:.0f}x, i.e. '
+          f'< {sim / TARGET_FACTOR:.1f} s wall per batch: '
+          f"{'met' if sim / w >= TARGET_FACTOR else 'NOT met'}")
     return 0
 
 
