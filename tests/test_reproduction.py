@@ -1,34 +1,28 @@
-"""The paper's claims on the batch reactor (Fig. 16/17), with the DEFAULT config:
-10 batches of 400 samples, theta 0.09 -> 0.05 from batch 7, noise on T and CA.
+"""The paper's claims on the batch reactor (Fig. 16/17), on the DEFAULT config's campaign:
+batches of 400 samples, theta 0.09 -> 0.05 from batch 7, noise on T and CA.
 
 e_i below is the summary's error_norm of batch i: ||r - y||_2 over the batch's 401
 measured samples. The measurement noise alone contributes about 0.1 * sqrt(401) = 2.0,
 so converged levels sit a little above 2.
 
-Each campaign runs once per session (module-scope fixture, figures off); together they
-take about a minute on 2 cores.
+Each method's campaign runs as many batches as its claims read (BATCHES): a batch depends
+only on the batches before it, so these are the first batches of the 10-batch campaign.
+Each campaign runs once per test run (`shared`, figures and trajectories off).
 """
 import pytest
 
-from mlmpc_core.campaign import run_offline
-from mlmpc_core.config import load_config
-
 FAST = ['output.figures=false', 'output.trajectories=false']
-
-
-def _run(tmp_path_factory, method, *extra):
-    cfg = load_config(None, [f'learner.method={method}', *FAST, *extra])
-    out = tmp_path_factory.mktemp(method)
-    return [e['error_norm'] for e in run_offline(cfg, out)]
+BATCHES = {'m1': 9, 'm2': 9, 'm3': 6, 'ilmpc': 6, 'nmpc': 9, 'none': 6}
 
 
 @pytest.fixture(scope='module')
-def runs(tmp_path_factory):
-    r = {m: _run(tmp_path_factory, m) for m in ('m1', 'm2', 'm3', 'ilmpc', 'nmpc')}
+def runs(shared):
+    r = {m: shared.errors(None, f'learner.method={m}', f'batches={n}', *FAST)
+         for m, n in BATCHES.items()}
     # IL-MPC on the same plant without the fouling, to see past batch 6 how long it needs;
     # batches 1-6 are the default campaign's (same seed, same theta up to batch 6)
-    r['ilmpc_const'] = _run(tmp_path_factory, 'ilmpc', 'reactor.theta_schedule={1: 0.09}',
-                            'batches=12')
+    r['ilmpc_const'] = shared.errors(None, 'learner.method=ilmpc',
+                                     'reactor.theta_schedule={1: 0.09}', 'batches=12', *FAST)
     return r
 
 
@@ -98,6 +92,10 @@ def test_converged_method1_close_to_the_exact_model_bound(runs):
 
 
 def test_every_learning_method_beats_no_learning(runs):
-    """Sanity: without learning the error never improves the way the learners' does."""
+    """Without learning (`none`: the initial model in every batch) e_6 stays above half of
+    e_1, while every learning method's e_6 is below half of its own e_1, and below none's."""
+    none = runs['none']
+    assert e(runs, 'none', 6) > 0.5 * e(runs, 'none', 1), none
     for m in ('m1', 'm2', 'm3', 'ilmpc'):
         assert e(runs, m, 6) < 0.5 * e(runs, m, 1), (m, runs[m])
+        assert e(runs, m, 6) < e(runs, 'none', 6), (m, runs[m], none)
