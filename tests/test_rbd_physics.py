@@ -1,5 +1,5 @@
 """Physics of the RBD plant: stoichiometry, thermodynamics, balances, extents, one whole
-batch. (Its speed is measured by scripts/benchmark_rbd.py, not here.)"""
+batch. (Its speed is measured by mlmpc-benchmark-rbd, not here.)"""
 import numpy as np
 import pytest
 
