@@ -207,12 +207,12 @@ def part_claims(r: Runner) -> list[str]:
     tr = test_module('test_reproduction.py', 'test_reproduction')
     specs = {'claims_nmpc': (None, ('learner.method=nmpc',))}
     specs.update({f'claims_{m}_on': (None, (f'learner.method={m}', *ON))
-                  for m in ('m1', 'm2', 'm3', 'ilmpc')})
+                  for m in ('m1', 'm2', 'm3', 'ilmpc', 'none')})
     specs['claims_ilmpc_const_on'] = (None, ('learner.method=ilmpc', *ON, 'batches=12',
                                              'reactor.theta_schedule={1: 0.09}'))
     res = r.run(specs)
     runs = {m: res[f'claims_{m}_on']['error_norm'] for m in ('m1', 'm2', 'm3', 'ilmpc',
-                                                              'ilmpc_const')}
+                                                              'ilmpc_const', 'none')}
     runs['nmpc'] = res['claims_nmpc']['error_norm']
     both, one = ('m1', 'm2'), (None,)
     checks = [
