@@ -1,7 +1,7 @@
 """Fault injection with real node processes and real signals.
 
 Each test runs short lockstep campaigns (8 min = 40 samples per batch) through the real
-launcher (scripts/run_campaign.py, node parameters by its --param), and hits one
+launcher (mlmpc-campaign, node parameters by its --param), and hits one
 node mid-batch: SIGKILL (with and without respawn, then --resume), SIGSTOP, or a foreign
 process (tests/support/stray_peer.py) sending stray messages and calls; or every file write
 fails past a size (a full disk). The numbers are compared with one undisturbed run of the

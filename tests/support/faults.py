@@ -1,6 +1,6 @@
-"""Campaigns as real processes, for the fault tests and scripts/benchmark_restart.py.
+"""Campaigns as real processes, for the fault tests and mlmpc-benchmark-restart.
 
-- `Campaign`: scripts/run_campaign.py (node parameters through its `--param`) as a child
+- `Campaign`: mlmpc-campaign (node parameters through its `--param`) as a child
   process, its output in a file; `end()` ends it and then every node it started, each by
   its PID (`<out>/logs/pids.json`), also when a test failed half-way.
 - `Watcher`: an rclpy node in this process, on its own context and executor thread, that

@@ -1,6 +1,6 @@
 """Wall time of one 20,400 s RBD batch of the rigorous plant (cases/rbd), open loop on
 the optimal Q and reflux profiles, 170 samples of 120 s (one BDF solve per sample), and
-its real-time factor against the target of at least 1000x (under 20.4 s per batch).
+its real-time factor (1000x is 20.4 s of wall time per batch).
 
     mlmpc-benchmark-rbd [--repeat 3]
 """
@@ -22,7 +22,7 @@ TARGET_FACTOR = 1000.0  # simulated seconds per wall second
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser()
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--repeat', type=int, default=3)
     args = ap.parse_args(argv)
     cfg = load_config(checkout() / 'config' / 'rbd_m1.yaml')

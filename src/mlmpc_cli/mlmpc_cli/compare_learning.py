@@ -279,7 +279,7 @@ def part_rbd(r: Runner) -> list[str]:
 
 def part_qpcost() -> list[str]:
     """Per-sample OSQP time of batch 7 (seed 0, m1_ls), off and on, split by whether the
-    sample's P changed. One run each, on this machine as it is."""
+    sample's P changed. One run each; the figures are this computer's, as loaded as it is."""
     import numpy as np
     from mlmpc_core.campaign import run_batch
     from mlmpc_core.config import load_config

@@ -1,5 +1,5 @@
 """Where a campaign stands, rebuilt from its run folder: the learner does this at every
-start, so a replaced learner and `run_campaign.py --resume` pick the campaign up the same
+start, so a replaced learner and `mlmpc-campaign --resume` pick the campaign up the same
 way. No rclpy.
 
 The folder holds `batch_NNN.mcap` for every finished batch, `summary.json`, and for a run
