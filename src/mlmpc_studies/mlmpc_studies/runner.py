@@ -1,0 +1,215 @@
+"""Running a study's cells as Dask tasks: on a LocalCluster sized to the machine, or on the
+cluster of `--scheduler tcp://HOST:8786`.
+
+Each task runs the cell's campaign as `run_campaign.py --offline` does (run_offline on
+the cell's checked settings) in OUT/cells/KEY/, then stores its rows. The cell's seed is
+in its config, from the study file: no worker draws anything, so a cell gives the same
+numbers on any worker, in any order. A finished cell (stored) is skipped; a failed one
+keeps its error and traceback in OUT/failed/KEY.json and is run again with retry_failed.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from contextlib import contextmanager
+from pathlib import Path
+
+from . import store
+from .study_file import Study, cell_key
+
+FAILED = 'failed'
+CELLS = 'cells'
+
+
+def _write_json(path: Path, doc) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
+    with os.fdopen(fd, 'w') as fh:
+        json.dump(doc, fh, indent=1, sort_keys=True, default=str)
+    os.replace(tmp, path)
+
+
+def failures(out) -> dict:
+    """key -> failure record of the cells that failed and were not run since."""
+    root = Path(out) / FAILED
+    if not root.is_dir():
+        return {}
+    return {p.stem: json.loads(p.read_text()) for p in root.glob('*.json')}
+
+
+def cell_spec(study: Study, cell, out) -> dict:
+    """What a worker needs of a cell: plain data only, so any worker can run it."""
+    return {'key': cell.key, 'values': cell.values, 'config': cell.config,
+            'mode': study.mode, 'types': study.column_types(),
+            'trajectories': study.trajectories, 'out': str(Path(out).resolve())}
+
+
+def _run_graph(cfg, cell_dir: Path) -> list[dict]:
+    """mode: graph: the node graph in a ROS domain of its own (run_campaign.py)."""
+    import yaml
+    from domain_coordinator import domain_id
+    root = Path(os.environ.get('MLMPC_ROOT', Path(__file__).resolve().parents[3]))
+    config = cell_dir.parent / f'.{cell_dir.name}.yaml'
+    config.write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
+    with domain_id() as domain:
+        env = {**os.environ, 'ROS_DOMAIN_ID': str(domain)}
+        proc = subprocess.run([sys.executable, str(root / 'scripts' / 'run_campaign.py'),
+                               '--config', str(config), '--force', '--out', str(cell_dir)],
+                              env=env, capture_output=True, text=True)
+    config.unlink()
+    if proc.returncode != 0:
+        raise RuntimeError(f'run_campaign.py exit {proc.returncode}: {proc.stderr[-2000:]}')
+    return json.loads((cell_dir / 'summary.json').read_text())['batches']
+
+
+def run_cell(spec: dict) -> dict:
+    """The Dask task of one cell: its campaign, then its rows into the store. Errors are
+    returned, not raised, so they are recorded with their traceback."""
+    from mlmpc_core.campaign import run_offline
+    from mlmpc_core.config import settings_from
+
+    started = time.perf_counter()
+    key, out = spec['key'], Path(spec['out'])
+    where = {'key': key, 'worker': f'{socket.gethostname()}:{os.getpid()}'}
+    try:
+        cfg = settings_from(spec['config'])
+        if cell_key(cfg.to_dict(), spec['mode']) != key:
+            raise RuntimeError('this worker resolves the cell to another config or runs '
+                               'another project version than the study')
+        cell_dir = out / CELLS / key
+        shutil.rmtree(cell_dir, ignore_errors=True)  # a run cut before it was stored
+        cell_dir.mkdir(parents=True)
+        _write_json(cell_dir / 'cell.json', {'key': key, 'values': spec['values']})
+        if spec['mode'] == 'graph':
+            entries = _run_graph(cfg, cell_dir)
+        else:
+            entries = run_offline(cfg, cell_dir)
+        batches = store.batch_table(entries, key, spec['values'], spec['types'])
+        traj = None
+        if spec['trajectories']:
+            traj = store.trajectory_table(
+                sorted((cell_dir / 'trajectories').glob('batch_*.npz')), key)
+        stored = store.write_cell(out, key, batches, traj)
+        return {**where, 'ok': True, 'stored': stored,
+                'seconds': time.perf_counter() - started}
+    except Exception as exc:  # recorded as a failed cell, the study goes on
+        return {**where, 'ok': False, 'error': f'{type(exc).__name__}: {exc}',
+                'traceback': traceback.format_exc(),
+                'seconds': time.perf_counter() - started}
+
+
+@contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None):
+    """A client of the cluster at `scheduler`, or of a LocalCluster of `workers` processes
+    (default: one per core) with one thread each, on 127.0.0.1 and no dashboard."""
+    from dask.distributed import Client, LocalCluster
+    if scheduler:
+        with Client(scheduler) as client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host='127.0.0.1',
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        yield client
+
+
+class Progress:
+    """done / running / failed and the ETA, on a tqdm bar."""
+
+    def __init__(self, total: int, client, enabled: bool = True):
+        from tqdm import tqdm
+        self.client, self.done, self.failed = client, 0, 0
+        self.threads = client.nthreads()
+        self.bar = tqdm(total=total, unit='cell', disable=not enabled, file=sys.stderr,
+                        dynamic_ncols=True)
+
+    def update(self, ok: bool) -> None:
+        self.done += ok
+        self.failed += not ok
+        # processing counts tasks queued on a worker too; at most one runs per thread
+        running = sum(min(len(tasks), self.threads.get(w, 1))
+                      for w, tasks in self.client.processing().items())
+        self.bar.set_postfix_str(f'done {self.done} running {running} failed {self.failed}',
+                                 refresh=False)
+        self.bar.update(1)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def run_cells(client, specs: list[dict], record, progress: bool = True) -> list[dict]:
+    """Submit every spec as a task keyed by its cell; record(result) as each ends."""
+    from dask.distributed import as_completed
+    futures = {client.submit(run_cell, spec, key=f'cell-{spec["key"]}', pure=False):
+               spec['key'] for spec in specs}
+    bar = Progress(len(futures), client, progress)
+    results = []
+    try:
+        for future in as_completed(futures):
+            if future.status == 'finished':
+                result = future.result()
+            else:  # the task itself erred: its workers died (KilledWorker), or cancelled
+                exc = future.exception()
+                result = {'key': futures[future], 'ok': False,
+                          'error': f'{type(exc).__name__}: {exc}',
+                          'traceback': ''.join(traceback.format_exception(exc))}
+            record(result)
+            results.append(result)
+            bar.update(result['ok'])
+    finally:
+        bar.close()
+    return results
+
+
+def run_study(study: Study, out, scheduler: str | None = None, workers: int | None = None,
+              retry_failed: bool = False, progress: bool = True, say=print) -> dict:
+    """Run the cells of `study` not yet stored in `out`; returns the counts."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if study.path.is_file():
+        shutil.copyfile(study.path, out / 'study.yaml')
+    _write_json(out / 'cells.json', [{'key': c.key, 'values': c.values}
+                                     for c in study.cells])
+    done, failed = store.finished(out), failures(out)
+    todo = [c for c in study.cells if c.key not in done
+            and (retry_failed or c.key not in failed)]
+    skipped = sum(c.key in done for c in study.cells)
+    held = sum(c.key in failed and c.key not in done for c in study.cells) \
+        if not retry_failed else 0
+    say(f'study: {len(study.cells)} cells; {skipped} already done, skipped; '
+        + (f'{held} failed before, skipped (--retry-failed runs them); ' if held else '')
+        + f'{len(todo)} to run')
+
+    def record(result):
+        path = out / FAILED / f"{result['key']}.json"
+        if result['ok']:
+            path.unlink(missing_ok=True)
+        else:
+            cell = next(c for c in study.cells if c.key == result['key'])
+            _write_json(path, {**result, 'values': cell.values})
+
+    results = []
+    if todo:
+        with dask_client(scheduler, workers) as client:
+            results = run_cells(client, [cell_spec(study, c, out) for c in todo], record,
+                                progress)
+    bad = [r for r in results if not r['ok']]
+    for r in bad:
+        say(f"cell {r['key']} failed: {r['error']} (traceback in {out / FAILED}/"
+            f"{r['key']}.json)")
+    counts = {'cells': len(study.cells), 'skipped': skipped, 'held_failed': held,
+              'ran': len(results) - len(bad), 'failed': len(bad),
+              'already_stored': sum(1 for r in results if r['ok'] and not r['stored'])}
+    say(f"study: {counts['ran']} cells run, {counts['failed']} failed, "
+        f"{counts['skipped']} skipped; store {store.store_dir(out)}")
+    return counts
+
+
+__all__ = ['dask_client', 'failures', 'run_cell', 'run_cells', 'run_study']
