@@ -169,8 +169,10 @@ def run_cells(client, specs: list[dict], record, progress: bool = True) -> list[
 
 
 def run_study(study: Study, out, scheduler: str | None = None, workers: int | None = None,
-              retry_failed: bool = False, progress: bool = True, say=print) -> dict:
-    """Run the cells of `study` not yet stored in `out`; returns the counts."""
+              retry_failed: bool = False, progress: bool = True, say=print,
+              client=None) -> dict:
+    """Run the cells of `study` not yet stored in `out`; returns the counts. client: a
+    Dask client to use (else one of `scheduler`, or of a LocalCluster)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     if study.path.is_file():
@@ -196,10 +198,12 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
             _write_json(path, {**result, 'values': cell.values})
 
     results = []
-    if todo:
+    specs = [cell_spec(study, c, out) for c in todo]
+    if specs and client is not None:
+        results = run_cells(client, specs, record, progress)
+    elif specs:
         with dask_client(scheduler, workers) as client:
-            results = run_cells(client, [cell_spec(study, c, out) for c in todo], record,
-                                progress)
+            results = run_cells(client, specs, record, progress)
     bad = [r for r in results if not r['ok']]
     for r in bad:
         say(f"cell {r['key']} failed: {r['error']} (traceback in {out / FAILED}/"

@@ -51,6 +51,7 @@ class Study:
     trajectories: bool = False
     tune: dict | None = None
     cells: list = field(default_factory=list)
+    doc: dict = field(default_factory=dict)  # the file's mapping, for studies derived from it
 
     @property
     def axes(self) -> list[str]:
@@ -240,7 +241,7 @@ def load_study(path, doc: dict | None = None) -> Study:
     factors = _factors(doc, sets)
     cells = expand(path, base, sets, factors, mode)
     return Study(path=path, base=base, sets=sets, factors=factors, mode=mode,
-                 trajectories=trajectories, tune=tune, cells=cells)
+                 trajectories=trajectories, tune=tune, cells=cells, doc=doc)
 
 
 __all__ = ['Cell', 'Study', 'StudyError', 'cell_key', 'load_study', 'project_version',
