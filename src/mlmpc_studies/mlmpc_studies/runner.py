@@ -69,6 +69,16 @@ def _run_graph(cfg, cell_dir: Path) -> list[dict]:
     return json.loads((cell_dir / 'summary.json').read_text())['batches']
 
 
+def _check_one_blas_thread() -> None:
+    """OpenBLAS's thread count changes the last bits of a campaign's numbers; Dask's
+    nanny starts every worker with one (distributed.nanny.pre-spawn-environ)."""
+    if os.environ.get('OPENBLAS_NUM_THREADS') != '1' and \
+            os.environ.get('OMP_NUM_THREADS') != '1':
+        raise RuntimeError('this worker runs BLAS on more than one thread (OMP_NUM_THREADS '
+                           'is not 1): its numbers would differ in the last bits; start '
+                           'workers with their nanny (the default)')
+
+
 def run_cell(spec: dict) -> dict:
     """The Dask task of one cell: its campaign, then its rows into the store. Errors are
     returned, not raised, so they are recorded with their traceback."""
@@ -79,6 +89,7 @@ def run_cell(spec: dict) -> dict:
     key, out = spec['key'], Path(spec['out'])
     where = {'key': key, 'worker': f'{socket.gethostname()}:{os.getpid()}'}
     try:
+        _check_one_blas_thread()
         cfg = settings_from(spec['config'])
         if cell_key(cfg.to_dict(), spec['mode']) != key:
             raise RuntimeError('this worker resolves the cell to another config or runs '
