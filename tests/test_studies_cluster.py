@@ -1,0 +1,140 @@
+"""A study on a real Dask cluster: `dask scheduler` and two `dask worker` processes started
+here as separate commands on 127.0.0.1 (free ports, no dashboard), one worker SIGKILLed
+by its PID mid-study. The study completes; every number equals the same study's on a
+LocalCluster, to the bit (but the wall-clock timings); no cell is lost or stored twice.
+Every process started here is ended by its PID (its own process group)."""
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_studies import ROOT, SMALL, cli, stored_rows, write_study  # noqa: E402
+
+from mlmpc_studies.store import TIMING  # noqa: E402
+from mlmpc_studies.study_file import load_study  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def dask_env() -> dict:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join(
+        [str(ROOT / 'src' / 'mlmpc_studies'), str(ROOT / 'src' / 'mlmpc_core'),
+         env.get('PYTHONPATH', '')])
+    return env
+
+
+class Cluster:
+    """A scheduler and its workers, each started by its own command."""
+
+    def __init__(self, log_dir: Path, workers: int = 2):
+        self.procs, self.logs = [], log_dir
+        port = free_port()
+        self.address = f'tcp://127.0.0.1:{port}'
+        self._start('scheduler', ['scheduler', '--host', '127.0.0.1', '--port', str(port),
+                                  '--no-dashboard'])
+        for i in range(workers):
+            self._start(f'worker{i}', ['worker', self.address, '--host', '127.0.0.1',
+                                       '--nthreads', '1', '--nworkers', '1',
+                                       '--no-dashboard', '--name', f'w{i}'])
+        self.client = None
+        from dask.distributed import Client
+        self.client = Client(self.address, timeout=60)
+        self.client.wait_for_workers(workers, timeout=120)
+
+    def _start(self, name, args):
+        log = open(self.logs / f'{name}.log', 'w')
+        self.procs.append(subprocess.Popen([sys.executable, '-m', 'dask', *args],
+                                           env=dask_env(), stdout=log,
+                                           stderr=subprocess.STDOUT,
+                                           start_new_session=True))
+
+    def worker_pids(self) -> dict:
+        """address -> PID of the process that runs the tasks (the nanny's child)."""
+        return self.client.run(os.getpid)
+
+    def close(self):
+        if self.client is not None:
+            self.client.close()
+        for proc in reversed(self.procs):
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGTERM)
+        for proc in reversed(self.procs):
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    c = Cluster(tmp_path)
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+def numbers(out) -> dict:
+    """(cell, batch) -> every stored field but the wall-clock timings."""
+    return {(r['cell'], r['batch']): {k: v for k, v in r.items() if not k.startswith(TIMING)}
+            for r in stored_rows(out)}
+
+
+def test_worker_sigkilled_mid_study(tmp_path, cluster):
+    path = write_study(tmp_path, {'set': {**SMALL, 'batches': 3},
+                                  'axes': {'learner.method': ['m1', 'm2', 'm3'],
+                                           'seed': [0, 1]}})
+    study = load_study(path)
+    out = tmp_path / 'cluster'
+    run = subprocess.Popen([sys.executable, '-m', 'mlmpc_studies.cli', 'run', str(path),
+                            '--out', str(out), '--scheduler', cluster.address],
+                           env=dask_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True, start_new_session=True)
+    try:
+        # mid-study: a cell stored, and the victim running another one
+        deadline = time.monotonic() + 300
+        victim = None
+        while victim is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+            stored = len(list((out / 'store' / 'batches').glob('cell=*'))) \
+                if (out / 'store' / 'batches').is_dir() else 0
+            busy = [a for a, tasks in cluster.client.processing().items() if tasks]
+            if stored >= 1 and busy and stored < len(study.cells) - 1:
+                victim = busy[0]
+        assert victim is not None, 'the study ended before a worker could be killed'
+        pid = cluster.worker_pids()[victim]
+        os.kill(pid, signal.SIGKILL)
+        stdout, stderr = run.communicate(timeout=600)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+    assert run.returncode == 0, stdout + stderr
+    assert f'study: {len(study.cells)} cells run, 0 failed' in stdout
+    logs = ''.join(p.read_text() for p in tmp_path.glob('worker*.log'))
+    assert f'Worker process {pid} was killed by signal 9' in logs
+
+    rows = stored_rows(out)
+    keys = [r['cell'] for r in rows]
+    assert sorted(set(keys)) == sorted(c.key for c in study.cells)  # none lost
+    assert len(rows) == len(study.cells) * 3  # none twice
+    for cell in study.cells:
+        assert [p.name for p in (out / 'store' / 'batches' / f'cell={cell.key}').iterdir()] \
+            == ['part-0.parquet']
+
+    # the same study, undisturbed, on a LocalCluster
+    local = tmp_path / 'local'
+    cli('run', path, '--out', local, '--workers', 2, '--no-progress')
+    assert numbers(out) == numbers(local)
