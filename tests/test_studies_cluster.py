@@ -138,3 +138,44 @@ def test_worker_sigkilled_mid_study(tmp_path, cluster):
     local = tmp_path / 'local'
     cli('run', path, '--out', local, '--workers', 2, '--no-progress')
     assert numbers(out) == numbers(local)
+
+
+def test_scheduler_killed_then_resumed_with_the_same_command(tmp_path):
+    path = write_study(tmp_path, {'set': {**SMALL, 'batches': 3},
+                                  'axes': {'learner.method': ['m1', 'm2'], 'seed': [0, 1, 2]}})
+    study = load_study(path)
+    out = tmp_path / 'out'
+    first = Cluster(tmp_path)
+    command = [sys.executable, '-m', 'mlmpc_studies.cli', 'run', str(path), '--out', str(out),
+               '--no-progress']
+    try:
+        run = subprocess.Popen(command + ['--scheduler', first.address], env=dask_env(),
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               start_new_session=True)
+        batches = out / 'store' / 'batches'
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not \
+                (batches.is_dir() and any(batches.glob('cell=*'))):
+            time.sleep(0.2)
+        scheduler = first.procs[0]
+        os.kill(scheduler.pid, signal.SIGKILL)
+        stdout, stderr = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            os.killpg(run.pid, signal.SIGKILL)
+            run.wait()
+        first.close()
+    assert run.returncode == 3, stdout + stderr
+    assert 'run the same command again' in stderr
+    stored = len(list(batches.glob('cell=*')))
+    assert 1 <= stored < len(study.cells)
+
+    second = Cluster(tmp_path)
+    try:
+        proc = subprocess.run(command + ['--scheduler', second.address], env=dask_env(),
+                              capture_output=True, text=True, timeout=600)
+    finally:
+        second.close()
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert f'{stored} already done, skipped; {len(study.cells) - stored} to run' in proc.stdout
+    assert len(stored_rows(out)) == len(study.cells) * 3

@@ -5,7 +5,8 @@
     mlmpc-study report DIR
     mlmpc-study tune STUDY.yaml --out DIR [--scheduler ...] [--trials N]
 
-Exit codes: 0 done, 1 a cell failed, 2 a study file or option refused (nothing ran).
+Exit codes: 0 done, 1 a cell failed, 2 a study file or option refused (nothing ran),
+3 the scheduler was lost (the same command resumes).
 """
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = parser().parse_args(argv)
+    from .runner import ClusterLost
     from .study_file import StudyError, load_study
     try:
         if args.command == 'query':
@@ -83,6 +85,9 @@ def main(argv=None) -> int:
     except FileNotFoundError as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    except ClusterLost as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 3
 
 
 if __name__ == '__main__':

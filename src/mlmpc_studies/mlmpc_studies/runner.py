@@ -36,6 +36,14 @@ def _write_json(path: Path, doc) -> None:
     os.replace(tmp, path)
 
 
+class ClusterLost(RuntimeError):
+    """The scheduler went away mid-study; the cells stored so far stay."""
+
+    def __str__(self):
+        return (f'lost the Dask scheduler {self.args[0]}: the cells finished so far are '
+                'stored; run the same command again to resume')
+
+
 def failures(out) -> dict:
     """key -> failure record of the cells that failed and were not run since."""
     root = Path(out) / FAILED
@@ -164,9 +172,11 @@ def run_cells(client, specs: list[dict], record, progress: bool = True) -> list[
     results = []
     try:
         for future in as_completed(futures):
+            if future.status == 'cancelled':  # the client lost its scheduler
+                raise ClusterLost(client.scheduler.address)
             if future.status == 'finished':
                 result = future.result()
-            else:  # the task itself erred: its workers died (KilledWorker), or cancelled
+            else:  # the task itself erred: the workers that ran it died (KilledWorker)
                 exc = future.exception()
                 result = {'key': futures[future], 'ok': False,
                           'error': f'{type(exc).__name__}: {exc}',
@@ -174,6 +184,8 @@ def run_cells(client, specs: list[dict], record, progress: bool = True) -> list[
             record(result)
             results.append(result)
             bar.update(result['ok'])
+    except OSError as exc:  # no scheduler to reconnect to
+        raise ClusterLost(f'{client.scheduler.address} ({exc})') from None
     finally:
         bar.close()
     return results
@@ -227,4 +239,4 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
     return counts
 
 
-__all__ = ['dask_client', 'failures', 'run_cell', 'run_cells', 'run_study']
+__all__ = ['ClusterLost', 'dask_client', 'failures', 'run_cell', 'run_cells', 'run_study']
