@@ -180,15 +180,3 @@ def test_ros_mode_without_workspace_exits_2(tmp_path):
                           capture_output=True, text=True, timeout=120, env=env)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert 'ROS mode needs the built workspace: run scripts/setup.sh' in proc.stderr
-
-
-def test_compare_methods_script(tmp_path):
-    proc = subprocess.run([sys.executable, str(REPO / 'scripts' / 'compare_methods.py'),
-                           '--out', str(tmp_path), '--batches', '2',
-                           '--set', 'plant.batch_minutes=4.0', '--set', 'output.figures=false'],
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
-    comp = json.loads((tmp_path / 'comparison.json').read_text())
-    assert set(comp['error_norm']) == {'m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc'}
-    assert all(len(v) == 2 for v in comp['error_norm'].values())
-    assert (tmp_path / 'error_norm_all.png').read_bytes()[:8] == PNG_MAGIC

@@ -237,3 +237,27 @@ def test_tuning_run_resumed(tmp_path):
     assert tuned['learner']['m3']['gamma_theta'] == best.params['learner.m3.gamma_theta']
     held = stored_rows(out / 'tune' / 'heldout')
     assert {(r['label'], r['seed']) for r in held} == {('default', 100), ('tuned', 100)}
+
+
+# --- the shipped study files ----------------------------------------------------------
+
+@pytest.mark.parametrize('name, cells', [('compare_methods.yaml', 40), ('noise.yaml', 300),
+                                         ('tune_m2.yaml', 5), ('tune_m3.yaml', 5)])
+def test_shipped_study_files_expand(name, cells):
+    assert len(load_study(ROOT / 'studies' / name).cells) == cells
+
+
+def test_compare_methods_study(tmp_path):
+    """studies/compare_methods.yaml, shortened (one seed, 2 batches of 20 samples): every
+    method and baseline stored, and the report's figure of them all."""
+    doc = yaml.safe_load((ROOT / 'studies' / 'compare_methods.yaml').read_text())
+    doc['set'] = {**doc['set'], **SMALL, 'plant.batch_minutes': 4.0}
+    doc['axes']['seed'] = [0]
+    path = write_study(tmp_path, doc)
+    out = tmp_path / 'out'
+    cli('run', path, '--out', out, '--workers', 2, '--no-progress')
+    rows = stored_rows(out, 'SELECT method, count(*) AS n FROM batches GROUP BY ALL')
+    assert {r['method']: r['n'] for r in rows} == {
+        m: 2 for m in ('m1', 'm1_ls', 'm2', 'm3', 'ilmpc', 'ilc', 'none', 'nmpc')}
+    cli('report', out)
+    assert (out / 'report' / 'error_norm.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
