@@ -3,6 +3,7 @@ here as separate commands on 127.0.0.1 (free ports, no dashboard), one worker SI
 by its PID mid-study. The study completes; every number equals the same study's on a
 LocalCluster, to the bit (but the wall-clock timings); no cell is lost or stored twice.
 Every process started here is ended by its PID (its own process group)."""
+import json
 import os
 import signal
 import socket
@@ -35,26 +36,44 @@ def dask_env() -> dict:
 
 
 class Cluster:
-    """A scheduler and its workers, each started by its own command."""
+    """A scheduler and its workers, each started by its own command: here on 127.0.0.1,
+    or each in a network namespace of `hosts` (mlmpc_bringup.hosts.Hosts: scheduler, w0,
+    w1, ...) on its own address, as on separate machines."""
 
-    def __init__(self, log_dir: Path, workers: int = 2):
-        self.procs, self.logs = [], log_dir
+    def __init__(self, log_dir: Path, workers: int = 2, hosts=None):
+        self.procs, self.logs, self.hosts = [], log_dir, hosts
         port = free_port()
-        self.address = f'tcp://127.0.0.1:{port}'
-        self._start('scheduler', ['scheduler', '--host', '127.0.0.1', '--port', str(port),
-                                  '--no-dashboard'])
+        self.address = f'tcp://{self._host("scheduler")}:{port}'
+        self._start('scheduler', ['scheduler', '--host', self._host('scheduler'),
+                                  '--port', str(port), '--no-dashboard'])
         for i in range(workers):
-            self._start(f'worker{i}', ['worker', self.address, '--host', '127.0.0.1',
-                                       '--nthreads', '1', '--nworkers', '1',
-                                       '--no-dashboard', '--name', f'w{i}'])
+            self._start(f'w{i}', ['worker', self.address, '--host', self._host(f'w{i}'),
+                                  '--nthreads', '1', '--nworkers', '1',
+                                  '--no-dashboard', '--name', f'w{i}'])
         self.client = None
-        from dask.distributed import Client
-        self.client = Client(self.address, timeout=60)
-        self.client.wait_for_workers(workers, timeout=120)
+        if hosts is None:
+            from dask.distributed import Client
+            self.client = Client(self.address, timeout=60)
+            self.client.wait_for_workers(workers, timeout=120)
+        else:
+            subprocess.run(self.on('client') + [
+                sys.executable, '-c', 'import sys; from dask.distributed import Client; '
+                'Client(sys.argv[1], timeout=60).wait_for_workers(int(sys.argv[2]), '
+                'timeout=120)', self.address, str(workers)],
+                env=dask_env(), check=True, timeout=180, capture_output=True)
+
+    def _host(self, name: str) -> str:
+        return '127.0.0.1' if self.hosts is None else self.hosts.hosts[name].address
+
+    def on(self, name: str) -> list[str]:
+        """The command prefix that runs a command on host `name`."""
+        return [] if self.hosts is None else ['ip', 'netns', 'exec',
+                                              self.hosts.hosts[name].netns]
 
     def _start(self, name, args):
         log = open(self.logs / f'{name}.log', 'w')
-        self.procs.append(subprocess.Popen([sys.executable, '-m', 'dask', *args],
+        self.procs.append(subprocess.Popen(self.on(name) + [sys.executable, '-m', 'dask',
+                                                            *args],
                                            env=dask_env(), stdout=log,
                                            stderr=subprocess.STDOUT,
                                            start_new_session=True))
@@ -123,7 +142,7 @@ def test_worker_sigkilled_mid_study(tmp_path, cluster):
             run.wait()
     assert run.returncode == 0, stdout + stderr
     assert f'study: {len(study.cells)} cells run, 0 failed' in stdout
-    logs = ''.join(p.read_text() for p in tmp_path.glob('worker*.log'))
+    logs = ''.join(p.read_text() for p in tmp_path.glob('w*.log'))
     assert f'Worker process {pid} was killed by signal 9' in logs
 
     rows = stored_rows(out)
@@ -179,3 +198,39 @@ def test_scheduler_killed_then_resumed_with_the_same_command(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert f'{stored} already done, skipped; {len(study.cells) - stored} to run' in proc.stdout
     assert len(stored_rows(out)) == len(study.cells) * 3
+
+
+@pytest.mark.skipif(os.geteuid() != 0, reason='network namespaces need root')
+def test_cluster_in_network_namespaces_equals_local(tmp_path):
+    """Scheduler, two workers and the study's client each in a network namespace of its
+    own with its own address on one bridge, each started by its own command; the only
+    folder they share is the study output. Same numbers as a LocalCluster, to the bit."""
+    from mlmpc_bringup.hosts import Hosts, existing
+    path = write_study(tmp_path, {'set': SMALL,
+                                  'axes': {'learner.method': ['m1', 'm3'], 'seed': [0, 1]}})
+    study = load_study(path)
+    out = tmp_path / 'netns'
+    hosts = Hosts.create(['scheduler', 'w0', 'w1', 'client'])
+    try:
+        cluster = Cluster(tmp_path, hosts=hosts)
+        try:
+            proc = subprocess.run(cluster.on('client') + [
+                sys.executable, '-m', 'mlmpc_studies.cli', 'run', str(path), '--out',
+                str(out), '--scheduler', cluster.address, '--no-progress'],
+                env=dask_env(), capture_output=True, text=True, timeout=600)
+        finally:
+            cluster.close()
+    finally:
+        assert hosts.remove() == {}
+    assert existing(hosts.run_id) == {'netns': [], 'links': []}
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert cluster.address.startswith('tcp://10.')
+    ran_on = {json.loads(p.read_text())['key']: json.loads(p.read_text())['worker']
+              for p in (out / 'cells').glob('*/cell.json')}
+    assert set(ran_on) == {c.key for c in study.cells}
+    addresses = {hosts.hosts[w].address for w in ('w0', 'w1')}
+    assert {a.split('//')[1].split(':')[0] for a in ran_on.values()} <= addresses
+
+    local = tmp_path / 'local'
+    cli('run', path, '--out', local, '--workers', 2, '--no-progress')
+    assert numbers(out) == numbers(local)

@@ -87,6 +87,14 @@ def _check_one_blas_thread() -> None:
                            'workers with their nanny (the default)')
 
 
+def _worker_address() -> str | None:
+    from distributed import get_worker
+    try:
+        return get_worker().address
+    except ValueError:  # called outside a worker
+        return None
+
+
 def run_cell(spec: dict) -> dict:
     """The Dask task of one cell: its campaign, then its rows into the store. Errors are
     returned, not raised, so they are recorded with their traceback."""
@@ -105,7 +113,8 @@ def run_cell(spec: dict) -> dict:
         cell_dir = out / CELLS / key
         shutil.rmtree(cell_dir, ignore_errors=True)  # a run cut before it was stored
         cell_dir.mkdir(parents=True)
-        _write_json(cell_dir / 'cell.json', {'key': key, 'values': spec['values']})
+        _write_json(cell_dir / 'cell.json', {'key': key, 'values': spec['values'],
+                                             'worker': _worker_address()})
         if spec['mode'] == 'graph':
             entries = _run_graph(cfg, cell_dir)
         else:
