@@ -15,10 +15,13 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from ...data import Measurement
+from ...lapack_radau import LapackRadau
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
 
 KELVIN = 273.15
+# the same integrator, its linear algebra called straight on LAPACK (same numbers)
+ODE_SOLVERS = {'Radau': LapackRadau}
 
 
 def _rate_constant(T, p):
@@ -117,9 +120,9 @@ class ReactorPlant:
         check_next_sample(self)
         tj = one_finite_input(u, 'reactor input')
         p, theta = self.p, self.theta
-        sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k], method=self.method,
-                        jac=reactor_jacobian, args=(tj, theta, p),
-                        rtol=p.rtol, atol=p.atol)
+        sol = solve_ivp(reactor_rhs, (0.0, self.dt), self._x_true[self.k],
+                        method=ODE_SOLVERS.get(self.method, self.method),
+                        jac=reactor_jacobian, args=(tj, theta, p), rtol=p.rtol, atol=p.atol)
         if not sol.success:
             raise RuntimeError(f'reactor integration failed at batch {self.batch} sample '
                                f'{self.k}: {sol.message}')
