@@ -241,8 +241,7 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
         say(f"cell {r['key']} failed: {r['error']} (traceback in {out / FAILED}/"
             f"{r['key']}.json)")
     counts = {'cells': len(study.cells), 'skipped': skipped, 'held_failed': held,
-              'ran': len(results) - len(bad), 'failed': len(bad),
-              'already_stored': sum(1 for r in results if r['ok'] and not r['stored'])}
+              'ran': len(results) - len(bad), 'failed': len(bad)}
     say(f"study: {counts['ran']} cells run, {counts['failed']} failed, "
         f"{counts['skipped']} skipped; store {store.store_dir(out)}")
     return counts

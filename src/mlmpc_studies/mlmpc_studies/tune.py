@@ -57,6 +57,9 @@ def _check(study: Study) -> dict:
                              f'{{choices: [...]}}, got {dim!r}')
     objective = spec.get('objective') or {}
     metric = objective.get('metric', 'error_norm')
+    if not (isinstance(metric, str) and metric.replace('_', '').isalnum()):
+        raise StudyError(f'tune.objective.metric must be a column of the store such as '
+                         f'error_norm, got {metric!r}')
     lo, hi = objective.get('batches', [1, study.cells[0].config['batches']])
     if LABEL in study.axes:
         raise StudyError(f'tune: the study has an axis {LABEL!r}; tuning labels its trials')
@@ -71,11 +74,12 @@ def _check(study: Study) -> dict:
         raise StudyError('tune.heldout must give axes (e.g. {seed: {range: [100, 110]}}) '
                          'for the evaluation the search never sees')
     # every bound of the space must be a value the config takes
-    base = resolve(_base_data(study), study.sets)
+    data = _base_data(study)
+    base = resolve(data, study.sets)
     for key, dim in space.items():
         for value in dim.get('choices', [dim.get('low'), dim.get('high')]):
             try:
-                resolve(_base_data(study), {**study.sets, key: value})
+                resolve(data, {**study.sets, key: value})
             except ConfigError as exc:
                 raise StudyError(f'tune.space.{key}: {value!r} is refused: {exc}') from None
     return {'space': space, 'metric': metric, 'batches': (int(lo), int(hi)),
