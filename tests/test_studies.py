@@ -178,6 +178,23 @@ def test_query_and_report_commands(ran):
     assert '| m1 | 2 |' in text and '| m2 | 2 |' in text
 
 
+def test_trajectories_on_request(tmp_path):
+    """trajectories: true: one row per sample, each array of the cell's batch_NNN.npz."""
+    import numpy as np
+    path = write_study(tmp_path, {'set': SMALL, 'trajectories': True, 'axes': {'seed': [4]}})
+    (cell,) = load_study(path).cells
+    out = tmp_path / 'out'
+    cli('run', path, '--out', out, '--workers', 1, '--no-progress')
+    rows = stored_rows(out, 'SELECT * FROM trajectories ORDER BY batch, k')
+    assert len(rows) == 2 * 101
+    npz = np.load(out / 'cells' / cell.key / 'trajectories' / 'batch_002.npz')
+    second = [r for r in rows if r['batch'] == 2]
+    assert [r['y'] for r in second] == list(npz['y'][:, 0])
+    assert [r['x_1'] for r in second] == list(npz['x'][:, 1])
+    assert [r['u'] for r in second[:-1]] == list(npz['u'][:, 0])
+    assert second[-1]['u'] is None or np.isnan(second[-1]['u'])
+
+
 def test_failed_cell_is_recorded_and_retried(tmp_path):
     """A warm start from a folder that does not exist passes the config's check (a path)
     and fails when the campaign starts: a failed cell; the other cell is stored. Once
