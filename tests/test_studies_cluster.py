@@ -41,7 +41,15 @@ class Cluster:
     w1, ...) on its own address, as on separate machines."""
 
     def __init__(self, log_dir: Path, workers: int = 2, hosts=None):
-        self.procs, self.logs, self.hosts = [], log_dir, hosts
+        self.procs, self.files, self.logs, self.hosts = [], [], log_dir, hosts
+        self.client = None
+        try:
+            self._up(workers)
+        except BaseException:
+            self.close()  # every process started so far
+            raise
+
+    def _up(self, workers: int) -> None:
         port = free_port()
         self.address = f'tcp://{self._host("scheduler")}:{port}'
         self._start('scheduler', ['scheduler', '--host', self._host('scheduler'),
@@ -50,8 +58,7 @@ class Cluster:
             self._start(f'w{i}', ['worker', self.address, '--host', self._host(f'w{i}'),
                                   '--nthreads', '1', '--nworkers', '1',
                                   '--no-dashboard', '--name', f'w{i}'])
-        self.client = None
-        if hosts is None:
+        if self.hosts is None:
             from dask.distributed import Client
             self.client = Client(self.address, timeout=60)
             self.client.wait_for_workers(workers, timeout=120)
@@ -72,6 +79,7 @@ class Cluster:
 
     def _start(self, name, args):
         log = open(self.logs / f'{name}.log', 'w')
+        self.files.append(log)
         self.procs.append(subprocess.Popen(self.on(name) + [sys.executable, '-m', 'dask',
                                                             *args],
                                            env=dask_env(), stdout=log,
@@ -94,6 +102,8 @@ class Cluster:
             except subprocess.TimeoutExpired:
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
+        for log in self.files:
+            log.close()
 
 
 @pytest.fixture
