@@ -26,8 +26,8 @@ def _axes(out) -> list[str]:
     return list(cells[0]['values']) if cells else []
 
 
-def load_rows(out) -> tuple[list[str], dict]:
-    """(case axes, {(case, method): {batch: [error_norm per cell]}})."""
+def load_rows(out) -> dict:
+    """{(case, method): {batch: [error_norm of each cell]}}."""
     case_axes = [a for a in _axes(out) if a not in (METHOD, SEED)]
     cols = ', '.join(f'"{a}"' for a in case_axes)
     sql = (f'SELECT method, batch, error_norm{", " + cols if cols else ""} '
@@ -36,7 +36,7 @@ def load_rows(out) -> tuple[list[str], dict]:
     for method, batch, value, *case in connect(out).execute(sql).fetchall():
         name = ', '.join(f'{a}={v}' for a, v in zip(case_axes, case)) or 'all cells'
         groups[(name, method)][batch].append(value)
-    return case_axes, groups
+    return groups
 
 
 def _cases(groups) -> dict:
@@ -92,8 +92,7 @@ def markdown_tables(cases: dict) -> str:
 def write_report(out) -> list[Path]:
     folder = Path(out) / 'report'
     folder.mkdir(parents=True, exist_ok=True)
-    _, groups = load_rows(out)
-    cases = _cases(groups)
+    cases = _cases(load_rows(out))
     if not cases:
         raise FileNotFoundError(f'{out}: no stored batches to report')
     paths = _figures(cases, folder)
