@@ -18,8 +18,8 @@ COMMANDS = {
     'mlmpc-benchmark-rbd': 'benchmark_rbd',
     'mlmpc-benchmark-restart': 'benchmark_restart',
     'mlmpc-profile-graph': 'profile_graph',
-    'mlmpc-compare-methods': 'compare_methods',
     'mlmpc-compare-learning': 'compare_learning',
+    'mlmpc-benchmark-studies': 'benchmark_studies',
 }
 
 setup(

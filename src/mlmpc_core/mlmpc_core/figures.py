@@ -143,24 +143,3 @@ def generic_figures(doc: dict, out_dir: Path, batches=None) -> list[Path]:
         paths += [plot_tracking(doc, out_dir / 'tracking.png', batches),
                   plot_d_hat(doc, out_dir / 'd_hat.png', batches)]
     return paths
-
-
-def compare_methods(out_dirs: dict, png) -> Path:
-    """||e||2 per batch of several campaigns (method -> output folder) on one plot."""
-    fig, ax = plt.subplots(figsize=(7.0, 4.4))
-    styles = {'nmpc': dict(color='k', ls='--', marker='s'),
-              'none': dict(color='0.5', ls=':', marker='x')}
-    for i, (method, d) in enumerate(out_dirs.items()):
-        doc = load_campaign(d, trajectories=False)
-        b = [e['batch'] for e in doc['batches']]
-        en = [e['error_norm'] for e in doc['batches']]
-        st = styles.get(method, dict(color=f'C{i}', ls='-', marker='o'))
-        ax.plot(b, en, ms=4, label=method, **st)
-    ax.set_yscale('log')
-    ax.set_xlabel('batch')
-    ax.set_ylabel('||e||2')
-    ax.grid(alpha=0.3, which='both')
-    ax.legend(fontsize=8, ncol=2)
-    ax.set_title('tracking error per batch, all methods')
-    fig.tight_layout()
-    return save(fig, Path(png))

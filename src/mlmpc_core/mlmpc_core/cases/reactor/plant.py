@@ -14,11 +14,14 @@ import math
 import numpy as np
 
 from ...data import Measurement
+from ...lapack_radau import LapackRadau
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
 from ...plants.zoh import zoh_step
 
 KELVIN = 273.15
+# the same integrator, its linear algebra called straight on LAPACK (same numbers)
+ODE_SOLVERS = {'Radau': LapackRadau}
 
 
 def _rate_constant(T, p):
@@ -117,7 +120,8 @@ class ReactorPlant:
         check_next_sample(self)
         tj = one_finite_input(u, 'reactor input')
         x_next = zoh_step(reactor_rhs, reactor_jacobian, self._x_true[self.k], self.dt,
-                          (tj, self.theta, self.p), method=self.method, rtol=self.p.rtol,
+                          (tj, self.theta, self.p),
+                          method=ODE_SOLVERS.get(self.method, self.method), rtol=self.p.rtol,
                           atol=self.p.atol, where=f'batch {self.batch} sample {self.k}')
         self._u[self.k] = tj
         self.k += 1
