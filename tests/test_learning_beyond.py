@@ -79,7 +79,7 @@ def test_filter_finds_a_theta_step_and_leaves_a_right_model_alone():
 
 def test_a_correction_is_applied_only_once_shown_for_persist_samples_in_a_row():
     f, c = _zoh_data(0.05, 0.09)
-    persist = f.persist
+    persist = f.opts.persist
     assert persist > 1
     first = next(k for k, v in enumerate(c) if v != 0.0)
     at_once = _zoh_data(0.05, 0.09, persist=1)[1]
