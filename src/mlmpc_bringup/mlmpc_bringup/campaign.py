@@ -20,7 +20,6 @@ import signal
 import sys
 import time
 from dataclasses import dataclass, field
-from datetime import datetime, timezone
 from functools import partial
 from pathlib import Path
 
@@ -36,7 +35,7 @@ from mlmpc_ros import names, qos
 from mlmpc_ros.executors import make_executor, spin_for
 from mlmpc_ros.auth import CampaignAuth
 
-from .hmi import NAME as HMI, HmiChild
+from .hmi import HmiChild
 from .hosts import HostsError
 from .layout import GraphProcess, layout
 from .lifecycle import LifecycleManager, TransitionFailed
@@ -44,11 +43,10 @@ from .lifecycle_plan import UnitsInTurn
 from .nodes import GRAPH, executable
 from .placement import Placement
 from .processes import ChildCrashed, Children  # noqa: F401  (ChildCrashed: for callers)
-from .respawn import GiveUp, RestartPolicy
 from .run_folder import Campaign, plan_run, prepare, write_config  # noqa: F401
+from .supervise import BACKOFF_S, NotRestarted, Supervisor, wall_iso
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
-BACKOFF_S = (0.5, 1.0, 2.0)
 LOOP_S = 0.05
 
 
@@ -112,10 +110,6 @@ def node_argv(name: str, config_file: Path, out_dir: Path, params: dict,
             *node_ros_args(name, config_file, out_dir, params, campaign, managed)]
 
 
-def _wall_iso(t: float) -> str:
-    return datetime.fromtimestamp(t, timezone.utc).isoformat(timespec='milliseconds')
-
-
 @dataclass
 class GraphUnit:
     """One batch unit the launcher runs: its name ('' : the single campaign, at the root
@@ -135,12 +129,16 @@ class GraphUnit:
         return self.out_dir / 'config.yaml'
 
 
-class _UnitFollower:
+class UnitFollower:
     """What the launcher hears from one unit: its learner's progress and end, the
     plant's last START (for the restart records); and its channel for restart reports."""
 
-    def __init__(self, unit: GraphUnit, node: Node):
+    def __init__(self, unit: GraphUnit, node: Node, learner_here: bool = True):
+        """learner_here: the unit's learner writes to unit.out_dir (events naming another
+        folder are another campaign's); False: the learner keeps a folder of its own on
+        its host, and the campaign is told by its id and key alone."""
         self.unit = unit
+        self.learner_here = learner_here
         self.auth = CampaignAuth.from_files(unit.campaign.campaign_id,
                                             str(unit.campaign.key_file))
         self.n_batches = int(unit.cfg.batches)
@@ -167,7 +165,7 @@ class _UnitFollower:
 
     def on_learner_event(self, ev: BatchEvent) -> None:
         detail = json.loads(ev.detail_json) if ev.detail_json else {}
-        if detail.get('out_dir') != str(self.unit.out_dir):
+        if self.learner_here and detail.get('out_dir') != str(self.unit.out_dir):
             return  # another campaign's learner on this domain
         why = self.auth.rejection(ev)
         if why:
@@ -260,8 +258,6 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
     stop: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
                 for sig in STOP_SIGNALS}
-    policies = {p.name: RestartPolicy(max_restarts, backoff_s) for p in procs}
-    pending: dict[str, dict] = {}  # process -> its death, while it backs off
     node = executor = None
     started = time.monotonic()
     placed = Placement(deployment, logs, notify)
@@ -275,13 +271,15 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
         node = Node('campaign_launcher')
         executor = make_executor()  # the nodes' own (mlmpc_ros.executors)
         executor.add_node(node)
-        followers = {u.name: _UnitFollower(u, node) for u in units}
+        followers = {u.name: UnitFollower(u, node) for u in units}
         logs.mkdir(parents=True, exist_ok=True)
         resume = all(u.resume for u in units)
         with Children(logs, pids_file=logs / 'pids.json') as children:
-            banner = f'resumed {_wall_iso(time.time())}' if resume else None
+            supervisor = Supervisor(children, proc_named, notify, respawn=respawn,
+                                    max_restarts=max_restarts, backoff_s=backoff_s)
+            banner = f'resumed {wall_iso(time.time())}' if resume else None
             for proc in procs:
-                children.start(proc.name, _process_argv(proc, by_name, node_params or {}, logs),
+                children.start(proc.name, process_argv(proc, by_name, node_params or {}, logs),
                                append=resume, banner=banner, netns=placed.netns_of(proc.role))
             for unit in units:  # where a fleet unit's node logs are: its processes' logs
                 hosted = {p.role: {'process': p.name, 'log': str(logs / f'{p.name}.log')}
@@ -311,36 +309,18 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                                          f'{children.log(_process_of(procs, exc.node), tail=20)}',
                                          exit_code=2) from exc
                 now = time.monotonic()
-                for name, pid, code in children.exited():
-                    if name == HMI:  # not supervised for the campaign's success
-                        hmi.on_exit(pid, code, now)
-                        continue
-                    tail = children.log(name, tail=20)
-                    what = f'node {name!r}' if name in names.ROLES else f'process {name!r}'
-                    if not respawn:
-                        raise CampaignFailed(f'{what} (pid {pid}) exited with code {code}:\n'
-                                             f'{tail}')
-                    decision = policies[name].on_exit(code, now)
-                    if isinstance(decision, GiveUp):
-                        raise CampaignFailed(f'{what} (pid {pid}) exited with code {code}: '
-                                             f'{decision.reason}; not restarted:\n{tail}')
-                    notify(f'{what} (pid {pid}) exited with code {code}: restarting '
-                           f'in {decision.delay_s:g} s (restart {decision.restart} of '
-                           f'{decision.limit})')
+                try:
+                    restarted, others = supervisor.poll(now, lambda name: {
+                        'in_progress': {u: followers[u].batch_in_progress()
+                                        for u in proc_named[name].units}})
+                except NotRestarted as exc:
+                    raise CampaignFailed(str(exc)) from exc
+                for _name, pid, code in others:  # the screen: not the campaign's success
+                    hmi.on_exit(pid, code, now)
+                for name, record in restarted:
                     proc = proc_named[name]
-                    pending[name] = {'exit_code': code, 'pid_old': pid,
-                                     'restart': decision.restart, 'died_at_wall': time.time(),
-                                     'in_progress': {u: followers[u].batch_in_progress()
-                                                     for u in proc.units}}
-                for name in [n for n in pending if policies[n].due(now)]:
-                    record = pending.pop(name)
-                    proc = proc_named[name]
-                    child = children.restart(name, banner=f'restart {record["restart"]} at '
-                                                          f'{_wall_iso(time.time())}')
-                    policies[name].restarted(now)
                     in_progress = record.pop('in_progress')
-                    record.update(node=proc.role, pid_new=child.pid,
-                                  restarted_at_wall=time.time())
+                    record['node'] = proc.role
                     if proc.container:
                         record['process'] = proc.name
                     lifecycle.restarted(proc.node_ids())
@@ -367,7 +347,7 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
             'wall_s': time.monotonic() - started, 'exit_codes': codes}
 
 
-def _process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> list[str]:
+def process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> list[str]:
     """A node's own executable; or a unit container with a spec of the nodes it hosts."""
     def ros_args(unit: GraphUnit) -> list[str]:
         own = {proc.role: {**params.get(proc.role, {}), **unit.node_params.get(proc.role, {})}}
