@@ -110,13 +110,24 @@ class Deployment:
         """What runs on `host`: its nodes, or the launcher."""
         return self.hosts.get(host, (LAUNCHER_HOST,))
 
+    def host_env(self, environ) -> dict[str, str]:
+        """The discovery settings of a process on a host of its own (an agent, the
+        coordinator): static peers are the host's to give, in ROS_STATIC_PEERS."""
+        if self.discovery == 'static' and not environ.get('ROS_STATIC_PEERS'):
+            raise DeploymentError('discovery: static needs ROS_STATIC_PEERS (every other '
+                                  "host's address, ';' between them) in the environment")
+        env = self.ros_env({})
+        env.pop('ROS_STATIC_PEERS', None)
+        return env
+
     def ros_env(self, addresses: dict[str, str]) -> dict[str, str]:
         """The ROS 2 discovery settings every process of the deployment runs with."""
         env = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET',
                'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}  # hosts share no memory
         if self.discovery == 'static':  # no multicast at all: only the listed peers
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-            env['ROS_STATIC_PEERS'] = ';'.join(addresses[h] for h in self.host_names())
+            if addresses:
+                env['ROS_STATIC_PEERS'] = ';'.join(addresses[h] for h in self.host_names())
         return env
 
 

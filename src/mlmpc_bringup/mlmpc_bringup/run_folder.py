@@ -7,6 +7,7 @@ so the offline mode and the unit tests share it with the launcher.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import uuid
@@ -181,11 +182,19 @@ def check_key_file(path) -> Path:
     return path
 
 
-def new_campaign(out_dir, key_file=None) -> Campaign:
-    """A fresh id in campaign.json and a fresh key (or the user's key_file, recorded)."""
+def provisioned_id(key_file) -> str:
+    """The campaign id of a provisioned key: every host given the key derives the same
+    id with no word exchanged, and a host with another key another id."""
+    key = load_key(check_key_file(key_file))
+    return hashlib.sha256(b'mlmpc campaign id\0' + key).hexdigest()[:16]
+
+
+def new_campaign(out_dir, key_file=None, campaign_id: str | None = None) -> Campaign:
+    """A fresh id in campaign.json (or campaign_id) and a fresh key (or the user's
+    key_file, recorded)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    doc = {'campaign_id': uuid.uuid4().hex[:16],
+    doc = {'campaign_id': campaign_id or uuid.uuid4().hex[:16],
            'created': datetime.now(timezone.utc).isoformat(timespec='seconds')}
     if key_file is not None:
         key = check_key_file(key_file)
@@ -216,17 +225,23 @@ def load_campaign_identity(out_dir, key_file=None) -> Campaign | None:
     return Campaign(campaign_id, key, str(doc.get('created', '')))
 
 
-def prepare(plan: RunPlan, key_file=None) -> Campaign:
+def prepare(plan: RunPlan, key_file=None, campaign_id: str | None = None) -> Campaign:
     """Make the folder ready for `plan`: the only step that changes it (not 'complete').
-    A folder that cannot be written is a RunFolderError naming it."""
+    A folder that cannot be written is a RunFolderError naming it. campaign_id: the id
+    the campaign must have (provisioned_id: one campaign over hosts with their own
+    folders); a folder holding another is refused."""
     try:
-        return _prepare(plan, key_file)
+        campaign = _prepare(plan, key_file, campaign_id)
     except OSError as exc:
         raise RunFolderError(f'{plan.out_dir}: cannot write the campaign folder '
                              f'({exc.strerror or exc})') from None
+    if campaign_id is not None and campaign.campaign_id != campaign_id:
+        raise RunFolderError(f'{plan.out_dir} holds campaign {campaign.campaign_id}, not '
+                             f'{campaign_id} of this key; use --force to start afresh')
+    return campaign
 
 
-def _prepare(plan: RunPlan, key_file=None) -> Campaign:
+def _prepare(plan: RunPlan, key_file=None, campaign_id=None) -> Campaign:
     if plan.mode == 'complete':
         raise ValueError('a complete campaign is not run again')
     if key_file is not None:
@@ -238,8 +253,8 @@ def _prepare(plan: RunPlan, key_file=None) -> Campaign:
         if found is not None:
             return found
         # a folder from before campaign identities: this run makes its own
-        return new_campaign(plan.out_dir, key_file)
-    campaign = new_campaign(plan.out_dir, key_file)
+        return new_campaign(plan.out_dir, key_file, campaign_id)
+    campaign = new_campaign(plan.out_dir, key_file, campaign_id)
     write_config(plan.cfg, plan.out_dir)
     return campaign
 
