@@ -110,7 +110,7 @@ class Hosts:
 
     def _write_state(self) -> None:
         STATE_DIR.mkdir(parents=True, exist_ok=True)
-        doc = {'pid': os.getpid(), 'started': _start_time(os.getpid()), 'bridge': self.bridge,
+        doc = {'pid': os.getpid(), 'started': start_time(os.getpid()), 'bridge': self.bridge,
                'netns': [h.netns for h in self.hosts.values()],
                'veths': [h.veth for h in self.hosts.values()]}
         (STATE_DIR / f'{self.run_id}.json').write_text(json.dumps(doc))
@@ -156,7 +156,7 @@ def _take_down(netns_names, bridge: str, veths=()) -> None:
         _ip('link', 'del', bridge, check=False)
 
 
-def _start_time(pid: int) -> str:
+def start_time(pid: int) -> str:
     """The process's start time (clock ticks since boot), '' if it is gone: with the PID
     it names one process, also once the PID is reused."""
     try:
@@ -167,7 +167,7 @@ def _start_time(pid: int) -> str:
 
 
 def _alive(pid: int, started: str) -> bool:
-    return bool(pid) and _start_time(pid) == started
+    return bool(pid) and start_time(pid) == started
 
 
 def remove_stale() -> list[str]:
