@@ -9,6 +9,8 @@ package_name = 'mlmpc_cli'
 # is one line here.
 COMMANDS = {
     'mlmpc-campaign': 'campaign',
+    'mlmpc-campaign-key': 'campaign_key',
+    'mlmpc-host': 'host',
     'mlmpc-replay': 'replay',
     'mlmpc-inspect-logs': 'inspect_logs',
     'mlmpc-estimate': 'estimate',

@@ -155,6 +155,44 @@ def run_fleet(ap, args, deployment) -> int:
     return 1 if failed else 0
 
 
+def run_coordinator(ap, args, deployment) -> int:
+    """--coordinate: the campaign of the key over the agents' nodes; this host's folder
+    gets the summary from the graph's events."""
+    if deployment is None or not deployment.placed or deployment.fleet is not None \
+            or not args.key_file or args.offline or args.hmi or args.fleet is not None:
+        ap.error('--coordinate needs --deployment with hosts: (no fleet:) and --key-file, '
+                 'and goes with neither --offline, --hmi nor --fleet')
+    if not args.host_timeout > 0:
+        ap.error('--host-timeout must be > 0')
+    if graph_missing():
+        return 2
+    try:
+        given = None if args.resume and not args.config and not args.set \
+            else load_config(args.config, args.set)
+        plan = plan_run(Path(args.out), given, resume=args.resume, force=args.force)
+    except (ConfigError, RunFolderError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    if plan.mode == 'complete':
+        print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
+        return 0
+    from mlmpc_bringup.coordinator import coordinate
+
+    def run():
+        return coordinate(deployment, plan, args.key_file, progress=print_progress,
+                          host_timeout_s=args.host_timeout, notify=say)
+    try:
+        doc, code = through_graph('campaign', run)
+    except RunFolderError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    if code is not None:
+        return code
+    say(f"{len(doc['batches'])} batches, summary in {plan.out_dir / 'summary.json'}; "
+        f"beats refused: {doc['refused'] or 'none'}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -204,6 +242,11 @@ def main(argv=None) -> int:
                          "(DIR: that fleet's folder) or from one unit (DIR: its folder)")
     ap.add_argument('--nodes-per-process', type=int, metavar='K',
                     help='fleet, ROS mode: nodes of one role hosted by one process (default 8)')
+    ap.add_argument('--coordinate', action='store_true',
+                    help='with --deployment and --key-file: start nothing; drive the nodes '
+                         "the hosts' agents (mlmpc-host) start, over DDS")
+    ap.add_argument('--host-timeout', type=float, default=5.0, metavar='S',
+                    help='--coordinate: a host whose agent is not heard for S s is lost')
     args = ap.parse_args(argv)
     if args.max_restarts < 0:
         ap.error('--max-restarts must be >= 0')
@@ -221,6 +264,8 @@ def main(argv=None) -> int:
         if deployment.placed and (args.offline or args.hmi):
             ap.error('--deployment with hosts needs ROS mode, and does not go with --hmi (the '
                      "screen serves on this host's loopback)")
+    if args.coordinate:
+        return run_coordinator(ap, args, deployment)
     if args.fleet is not None or (deployment is not None and deployment.fleet is not None):
         return run_fleet(ap, args, deployment)
     if args.fleet_seed is not None or args.nodes_per_process is not None \

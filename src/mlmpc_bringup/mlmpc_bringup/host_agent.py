@@ -1,0 +1,151 @@
+"""A host agent (`mlmpc-host`): the nodes a deployment places on one host, started in this
+process tree and supervised with the launcher's restart policy (supervise.py).
+
+The agent keeps its host's own folder (`--out`): the node logs, logs/pids.json and
+logs/restarts.json, and, on the learner's host, the campaign's batch logs, trajectories
+and summary.json. It joins the campaign of its key (run_folder.provisioned_id): it
+beats on the graph (host_watch.py) and starts its nodes once it has heard a coordinator
+of that campaign, so a host given another key never takes part. The nodes are managed:
+the coordinator drives their lifecycle over DDS. A node that dies is restarted (bounded,
+with a backoff, never after exit code 2) and the restart announced on /campaign/events,
+signed, as the launcher does. A node that exits 0 was finalized by the coordinator; once
+all have, the campaign is over here and the agent exits 0.
+
+Started again on a folder that holds its campaign, the agent goes on with it: its nodes
+come back (the learner's after the last finished batch) and are announced as replaced,
+since the ones before died with the earlier agent. If the agent dies its nodes end with
+it (parent death); SIGINT, SIGTERM and SIGHUP stop them cleanly.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from mlmpc_ros.executors import make_executor, spin_for
+
+from .beats import Beats
+from .campaign import STOP_SIGNALS, GraphUnit, UnitFollower, process_argv
+from .deployment import Deployment
+from .host_watch import COORDINATOR
+from .layout import layout
+from .processes import Children
+from .run_folder import RunPlan, prepare, provisioned_id
+from .supervise import BACKOFF_S, NotRestarted, Supervisor, wall_iso
+
+LOOP_S = 0.05
+# How long the nodes replaced at a rejoin wait to be announced for the plant's last START
+# (it comes with discovery: the plant's events are transient-local).
+ANNOUNCE_WAIT_S = 5.0
+
+
+class AgentFailed(RuntimeError):
+    def __init__(self, message: str, exit_code: int = 1):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+def run_agent(deployment: Deployment, host: str, plan: RunPlan, key_file, *,
+              node_params: dict | None = None, max_restarts: int = 3,
+              backoff_s=BACKOFF_S, notify=print) -> int:
+    """Run `host`'s nodes until the coordinator has finalized them all (0) or a signal
+    stops the agent (130, 128+N). AgentFailed: a node given up on (1), a bad host or
+    environment (2)."""
+    if host not in deployment.hosts:
+        raise AgentFailed(f'host {host!r} is not in the deployment (hosts: '
+                          f"{', '.join(deployment.hosts)})", exit_code=2)
+    procs = [p for p in layout(['']) if deployment.host_of(p.role) == host]
+    out, logs = plan.out_dir, plan.out_dir / 'logs'
+    earlier = _pids_left(logs / 'pids.json')  # nodes that died with an earlier agent
+    campaign = prepare(plan, key_file, campaign_id=provisioned_id(key_file))
+    unit = GraphUnit('', plan.cfg, out, campaign, plan.resume)
+    os.environ.update(deployment.host_env(os.environ), ROS_LOG_DIR=str(logs / 'ros'))
+    stop: list[int] = []
+    previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
+                for sig in STOP_SIGNALS}
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = Node(f'mlmpc_host_{host}')
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        follower = UnitFollower(unit, node)
+        heard = {'coordinator': False, 'refused': set()}
+
+        def on_beat(doc):
+            if doc['host'] == COORDINATOR and not heard['coordinator']:
+                heard['coordinator'] = True
+                notify(f'coordinator of campaign {campaign.campaign_id} heard')
+
+        def on_refused(named, why):
+            if named == COORDINATOR and why not in heard['refused']:
+                heard['refused'].add(why)
+                notify(f'refused a coordinator: {why}')
+
+        beats = Beats(node, follower.auth, host, on_beat, on_refused)
+        notify(f'host {host}: nodes {", ".join(p.name for p in procs)}; campaign '
+               f'{campaign.campaign_id}; waiting for its coordinator')
+        with Children(logs, pids_file=logs / 'pids.json') as children:
+            supervisor = Supervisor(children, [p.name for p in procs], notify,
+                                    max_restarts=max_restarts, backoff_s=backoff_s,
+                                    done_on_zero=True)
+            running = False
+            while not (running and supervisor.all_finished()):
+                if stop:
+                    return 130 if stop[0] == signal.SIGINT else 128 + stop[0]
+                spin_for(executor, LOOP_S)
+                now = time.monotonic()
+                beats.poll(now, {n: c.pid for n, c in children.procs.items()})
+                if not running and heard['coordinator']:
+                    running = True
+                    banner = f'joined {wall_iso(time.time())}' if plan.resume else None
+                    for proc in procs:
+                        children.start(proc.name, process_argv(
+                            proc, {'': unit}, node_params or {}, logs),
+                            append=plan.resume, banner=banner)
+                    joined = now
+                if not running:
+                    continue
+                if earlier and (follower.current['batch'] or now - joined > ANNOUNCE_WAIT_S):
+                    for proc in procs:  # in the batch the plant last started
+                        child = children.procs.get(proc.name)
+                        if proc.name in earlier and child is not None:
+                            follower.report_restart(node, _replaced(
+                                proc, earlier[proc.name], child.pid, follower))
+                    earlier = {}
+                try:
+                    restarted, _ = supervisor.poll(now, lambda _n: follower.batch_in_progress())
+                except NotRestarted as exc:
+                    raise AgentFailed(str(exc)) from exc
+                for name, record in restarted:
+                    follower.report_restart(node, {**record, 'node': name})
+            notify(f'host {host}: every node finalized; the campaign is over here')
+            return 0
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _pids_left(path: Path) -> dict:
+    try:
+        return {str(k): int(v) for k, v in json.loads(path.read_text()).items()}
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _replaced(proc, pid_old: int, pid_new: int, follower) -> dict:
+    """The record of a node that died with the agent before this one (its exit code is
+    not known: -1), started again by this one."""
+    now = time.time()
+    earlier = [r for r in follower.restarts if r.get('node') == proc.role]
+    return {'node': proc.role, 'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new,
+            'restart': len(earlier) + 1, 'died_at_wall': now, 'restarted_at_wall': now,
+            'with_agent': True, **follower.batch_in_progress()}

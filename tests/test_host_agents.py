@@ -1,0 +1,241 @@
+"""A campaign across hosts that share nothing but the network: each host's agent
+(`mlmpc-host`) is a command of its own, started in its host's network namespace with
+`ip netns exec`, with its own folder; the coordinator (`mlmpc-campaign --coordinate`)
+runs on a host of its own and starts nothing. The numbers equal the offline loop's (which
+the single launcher's equal, tests/test_deployment.py) to 1e-9; each fault between the
+machines is survived; a host with another key is refused, counted and changes nothing.
+
+Needs root, as CI has. The `site` fixture checks that every agent, coordinator, node and
+namespace of a test is gone when it ends, failed or not."""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+import rclpy  # noqa: F401  (no skip: a suite without ROS must fail, not pass)
+
+from mlmpc_bringup.deployment import LAUNCHER_HOST, load
+from mlmpc_bringup.hosts import Hosts, existing
+from mlmpc_core.campaign import run_offline
+from mlmpc_core.config import load_config
+from mlmpc_ros.auth import create_key_file
+from mlmpc_ros.names import ROLES
+from support.faults import SHORT, kill_alive, pid_alive, summary_entries
+
+ROOT = Path(__file__).resolve().parent.parent
+THREE_HOSTS = str(ROOT / 'config' / 'deployments' / 'three_hosts.yaml')
+STRANGER = 'stranger'  # a namespace on the same bridge, for a host with another key
+
+
+class Site:
+    """The hosts of three_hosts.yaml (and the coordinator's, and a stranger's) as network
+    namespaces; each process started on one with `ip netns exec`, its folder and output
+    under tmp/<name>."""
+
+    def __init__(self, tmp: Path):
+        self.tmp = tmp
+        self.deployment = load(THREE_HOSTS, list(ROLES))
+        self.hosts = Hosts.create([*self.deployment.host_names(), STRANGER])
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.node_pids: set[int] = set()
+        self.keys = tmp / 'keys'
+        self.key = create_key_file(self.keys / 'campaign.key')  # "mlmpc-campaign-key new"
+
+    def folder(self, name: str) -> Path:
+        return self.tmp / name
+
+    def key_of(self, host: str, key: Path | None = None) -> Path:
+        """The key as provisioned to one host: its own copy, mode 0600."""
+        copy = self.keys / f'{host}.key'
+        shutil.copyfile(key or self.key, copy)
+        copy.chmod(0o600)
+        return copy
+
+    def start(self, name: str, on: str, argv: list[str]) -> subprocess.Popen:
+        out = self.folder(name)
+        out.mkdir(parents=True, exist_ok=True)
+        with open(out / 'stdout.txt', 'ab') as log:
+            proc = subprocess.Popen(['ip', 'netns', 'exec', self.hosts.hosts[on].netns, *argv],
+                                    stdout=log, stderr=subprocess.STDOUT)
+        self.procs[name] = proc
+        return proc
+
+    def agent(self, host: str, *sets: str, name: str | None = None, on: str | None = None,
+              key: Path | None = None) -> subprocess.Popen:
+        name = name or host
+        return self.start(name, on or host, [
+            'mlmpc-host', '--deployment', THREE_HOSTS, '--host', host,
+            '--out', str(self.folder(name)), '--key-file', str(key or self.key_of(name)),
+            '--param', 'plant.input_timeout_s=1.0', *_sets(sets)])
+
+    def coordinator(self, *options: str) -> subprocess.Popen:
+        return self.start('coordinator', LAUNCHER_HOST, [
+            'mlmpc-campaign', '--deployment', THREE_HOSTS, '--coordinate',
+            '--key-file', str(self.key_of('coordinator')),
+            '--out', str(self.folder('coordinator')), *options])
+
+    def output(self, name: str) -> str:
+        return (self.folder(name) / 'stdout.txt').read_text(errors='replace')
+
+    def pids(self, name: str) -> dict:
+        try:
+            doc = json.loads((self.folder(name) / 'logs' / 'pids.json').read_text())
+        except (FileNotFoundError, json.JSONDecodeError):
+            return {}
+        self.node_pids.update(doc.values())
+        return doc
+
+    def wait(self, name: str, timeout: float = 150.0) -> int:
+        try:
+            return self.procs[name].wait(timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f'{name} did not end within {timeout:g} s:\n'
+                                 + self.output(name)) from None
+
+    def wait_for(self, what: str, pred, timeout: float = 90.0) -> None:
+        deadline = time.monotonic() + timeout
+        while not pred():
+            for name, proc in self.procs.items():
+                if proc.poll() not in (None, 0):
+                    raise AssertionError(f'{name} ended ({proc.returncode}):\n'
+                                         + self.output(name))
+            if time.monotonic() > deadline:
+                raise AssertionError(f'no {what} within {timeout:g} s')
+            time.sleep(0.05)
+
+    def end(self) -> list[str]:
+        """Every process still running: SIGINT, SIGKILL 20 s on; then any node left.
+        What was still alive afterwards."""
+        for name in self.procs:
+            self.pids(name)
+        for proc in self.procs.values():
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+        for proc in self.procs.values():
+            try:
+                proc.wait(20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(10)
+        time.sleep(0.5)  # the parent-death signal of a killed agent's nodes
+        left = [str(p) for p in self.node_pids if pid_alive(p)]
+        kill_alive(self.node_pids)
+        return left
+
+
+def _sets(sets) -> list[str]:
+    return [a for s in ('batches=3', *SHORT, *sets) for a in ('--set', s)]
+
+
+@pytest.fixture
+def site(tmp_path):
+    s = Site(tmp_path)
+    try:
+        yield s
+    finally:
+        alive = s.end()
+        run_id = s.hosts.run_id
+        s.hosts.remove()
+        assert not alive, f'nodes left alive: {alive}'
+        assert existing(run_id) == {'netns': [], 'links': []}
+
+
+def _offline(tmp: Path, *sets: str) -> list[dict]:
+    return run_offline(load_config(None, ['batches=3', *SHORT, *sets]), tmp / 'offline')
+
+
+def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
+    assert [e['batch'] for e in entries] == [o['batch'] for o in offline]
+    for e, o in zip(entries, offline):
+        for key in ('error_norm', 'error_norm_true'):
+            assert math.isclose(e[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, e, o)
+
+
+def _start_site(site: Site, *sets: str) -> None:
+    for host in site.deployment.hosts:
+        site.agent(host, *sets)
+    site.coordinator(*_sets(sets))
+
+
+# --- the campaign ---------------------------------------------------------------------
+
+def test_three_agents_give_the_one_host_numbers_each_in_its_own_folder(site, tmp_path):
+    """Three agents, each its own command on its own host, and the coordinator on a
+    fourth: every error_norm equals the offline loop's; each host wrote only into its
+    folder: node logs and PIDs everywhere, the batch logs and summary on the learner's
+    host, the summary from the graph's events on the coordinator's."""
+    _start_site(site)
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    for host in site.deployment.hosts:
+        assert site.wait(host, 30) == 0, site.output(host)  # finalized: the agent ends
+    offline = _offline(tmp_path)
+    historian = site.folder('historian')
+    _same_numbers(summary_entries(historian), offline)
+    _same_numbers(summary_entries(site.folder('coordinator')), offline)
+    for host, nodes in site.deployment.hosts.items():
+        logs = site.folder(host) / 'logs'
+        assert sorted(p.stem for p in logs.glob('*.log')) == sorted(nodes), host
+        assert json.loads((logs / 'pids.json').read_text()) == {}  # every node ended
+    assert sorted(p.name for p in historian.glob('batch_*.mcap')) == \
+        [f'batch_00{b}.mcap' for b in (1, 2, 3)]
+    for host in ('field', 'control', 'coordinator'):
+        assert not list(site.folder(host).glob('batch_*')), host
+    made = {p.relative_to(tmp_path).parts[0] for p in tmp_path.rglob('*') if p.is_file()}
+    assert made == {'keys', 'offline', 'coordinator', *site.deployment.hosts}
+    assert json.loads((site.folder('coordinator') / 'summary.json').read_text())['refused'] == {}
+
+
+def test_a_host_with_another_key_is_refused_and_changes_no_number(site, tmp_path):
+    """A fourth agent that calls itself the control host but holds another key: the
+    coordinator refuses and counts its beats, it never hears a coordinator of its own
+    campaign so it starts no node, and the campaign's numbers are the offline loop's."""
+    other = create_key_file(site.keys / 'other.key')
+    site.agent('control', name=STRANGER, on=STRANGER, key=site.key_of(STRANGER, other))
+    _start_site(site)
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    doc = json.loads((site.folder('coordinator') / 'summary.json').read_text())
+    assert doc['refused'].get('control', 0) >= 3, doc['refused']
+    assert 'refused the beats of a host calling itself' in site.output('coordinator')
+    assert site.procs[STRANGER].poll() is None  # still waiting, nothing started
+    assert site.pids(STRANGER) == {}
+    assert 'refused a coordinator' in site.output(STRANGER)
+    _same_numbers(summary_entries(site.folder('historian')), _offline(tmp_path))
+
+
+# --- faults between the machines ----------------------------------------------------------
+
+def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
+    """The control host's agent is SIGKILLed in batch 2 (its MPC ends with it) and started
+    again 5 s later: the coordinator reports the host lost, brings the new MPC up, and the
+    campaign completes; the cut batch is recorded with its fault."""
+    sets = ('plant.batch_minutes=80.0',)  # whole batches: the kill lands mid-batch
+    for host in site.deployment.hosts:
+        site.agent(host, *sets)
+    site.coordinator('--host-timeout', '3', *_sets(sets))
+    site.wait_for('batch 1 log', (site.folder('historian') / 'batch_001.mcap').is_file)
+    time.sleep(0.5)
+    [mpc] = site.pids('control').values()
+    site.procs['control'].send_signal(signal.SIGKILL)
+    site.procs['control'].wait(10)
+    time.sleep(1.0)
+    assert not pid_alive(mpc)  # ended with its agent
+    time.sleep(4.0)
+    site.agent('control', *sets)
+    assert site.wait('coordinator', 240) == 0, site.output('coordinator')
+    coordinator = site.output('coordinator')
+    assert "host 'control' lost" in coordinator and 'replaced' in coordinator
+    entries = summary_entries(site.folder('historian'))
+    assert [e['batch'] for e in entries] == [1, 2, 3]
+    restarts = json.loads((site.folder('control') / 'logs' / 'restarts.json').read_text())
+    assert [(r['node'], r['pid_old'], r['with_agent']) for r in restarts] == [('mpc', mpc, True)]
+    cut = next(e for e in entries if e['batch'] == restarts[0]['batch'])
+    assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
+    _same_numbers([e for e in entries if e['batch'] < cut['batch']],
+                  _offline(tmp_path, *sets)[:cut['batch'] - 1])
