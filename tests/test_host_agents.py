@@ -239,3 +239,63 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
     _same_numbers([e for e in entries if e['batch'] < cut['batch']],
                   _offline(tmp_path, *sets)[:cut['batch'] - 1])
+
+
+def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
+    """The control host's link down for 3 s in batch 2: no host is lost (the beats come
+    back within host_timeout_s), the plant holds its input and marks those samples, and
+    the campaign completes with the undisturbed numbers before the cut."""
+    sets = ('plant.batch_minutes=80.0',)
+    _start_site(site, *sets)
+    site.wait_for('batch 1 log', (site.folder('historian') / 'batch_001.mcap').is_file)
+    time.sleep(0.3)
+    veth = site.hosts.hosts['control'].veth
+    subprocess.run(['ip', 'link', 'set', veth, 'down'], check=True)
+    try:
+        time.sleep(3.0)
+    finally:
+        subprocess.run(['ip', 'link', 'set', veth, 'up'], check=True)
+    assert site.wait('coordinator', 240) == 0, site.output('coordinator')
+    assert 'lost' not in site.output('coordinator')
+    entries = summary_entries(site.folder('historian'))
+    assert [e['batch'] for e in entries] == [1, 2, 3]
+    [hit] = [e for e in entries if e['missed_samples'] > 0]
+    assert 1 <= hit['missed_samples'] <= 20 and hit['degraded']
+    _same_numbers([e for e in entries if e['batch'] < hit['batch']],
+                  _offline(tmp_path, *sets)[:hit['batch'] - 1])
+
+
+def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, tmp_path):
+    """The coordinator SIGKILLed after batch 1: every agent and node lives on (the nodes
+    stay active; the learner goes on with the campaign), and `--coordinate --resume` on
+    the coordinator's folder (its config) sees the campaign to its end and shuts every
+    node down: the summary from the graph's events has every batch, with the numbers of
+    the offline loop."""
+    _start_site(site)
+    summary = site.folder('coordinator') / 'summary.json'
+    site.wait_for('batch 1 in the coordinator\'s summary',
+                  lambda: summary.is_file() and json.loads(summary.read_text())['batches'])
+    site.procs['coordinator'].send_signal(signal.SIGKILL)
+    site.procs['coordinator'].wait(10)
+    time.sleep(3.0)
+    for host in site.deployment.hosts:
+        assert site.procs[host].poll() is None, site.output(host)
+        assert all(pid_alive(p) for p in site.pids(host).values()), host
+    site.coordinator('--resume')
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    for host in site.deployment.hosts:
+        assert site.wait(host, 30) == 0, site.output(host)
+    _same_numbers(summary_entries(site.folder('coordinator')), _offline(tmp_path))
+    _same_numbers(summary_entries(site.folder('historian')), _offline(tmp_path / 'again'))
+
+
+def test_a_stop_signal_ends_the_agents_nodes_cleanly(site):
+    """SIGTERM to an agent whose nodes run: they are stopped (SIGINT, a clean shutdown),
+    none is restarted, and the agent exits 128+15."""
+    _start_site(site, 'batches=20')
+    site.wait_for('the MPC', lambda: site.pids('control'))
+    [mpc] = site.pids('control').values()
+    site.procs['control'].send_signal(signal.SIGTERM)
+    assert site.wait('control', 30) == 128 + signal.SIGTERM
+    assert not pid_alive(mpc)
+    assert 'restarting' not in site.output('control')

@@ -11,8 +11,10 @@ from mlmpc_interfaces.msg import BatchEvent
 from .host_watch import BEAT_S, BEAT_TOPIC, beat_detail, read_beat
 from .hosts import start_time
 
-# Only the latest beat matters, and a late joiner needs none from before it came.
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Only the latest beat matters: best effort, so a beat after a cut link is delivered at
+# once (a reliable reader holds it back until the lost ones are repaired, measured: more
+# than 5 s after a 3 s cut), and a late joiner gets none from before it came.
+QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def own_identity() -> str:

@@ -58,6 +58,14 @@ class _Summary:
         write_json(self.path, self.doc)
 
 
+def finished(out_dir) -> bool:
+    """The coordinator's folder holds a campaign it saw to the end (the nodes shut down)."""
+    try:
+        return 'done' in json.loads((out_dir / SUMMARY).read_text())
+    except (OSError, ValueError):
+        return False
+
+
 def coordinate(deployment: Deployment, plan: RunPlan, key_file, *, progress=None,
                host_timeout_s: float = HOST_TIMEOUT_S, timeout_s: float | None = None,
                notify=print) -> dict:

@@ -12,6 +12,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mlmpc_bringup.run_folder import RunFolderError, plan_run, prepare
@@ -173,10 +174,12 @@ def run_coordinator(ap, args, deployment) -> int:
     except (ConfigError, RunFolderError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    from mlmpc_bringup.coordinator import coordinate, finished
     if plan.mode == 'complete':
-        print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
-        return 0
-    from mlmpc_bringup.coordinator import coordinate
+        if finished(plan.out_dir):
+            print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
+            return 0
+        plan = replace(plan, mode='resume')  # every entry heard, the nodes not shut down
 
     def run():
         return coordinate(deployment, plan, args.key_file, progress=print_progress,
