@@ -25,6 +25,7 @@ from mlmpc_bringup.deployment import LAUNCHER_HOST, load
 from mlmpc_bringup.hosts import Hosts, existing
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import load_config
+from mlmpc_core.fleet import plan_fleet
 from mlmpc_ros.auth import create_key_file
 from mlmpc_ros.names import ROLES
 from support.faults import SHORT, kill_alive, pid_alive, summary_entries
@@ -39,9 +40,10 @@ class Site:
     namespaces; each process started on one with `ip netns exec`, its folder and output
     under tmp/<name>."""
 
-    def __init__(self, tmp: Path):
+    def __init__(self, tmp: Path, deployment: str = THREE_HOSTS):
         self.tmp = tmp
-        self.deployment = load(THREE_HOSTS, list(ROLES))
+        self.file = deployment
+        self.deployment = load(deployment, list(ROLES))
         self.hosts = Hosts.create([*self.deployment.host_names(), STRANGER])
         self.procs: dict[str, subprocess.Popen] = {}
         self.node_pids: set[int] = set()
@@ -71,13 +73,13 @@ class Site:
               key: Path | None = None) -> subprocess.Popen:
         name = name or host
         return self.start(name, on or host, [
-            'mlmpc-host', '--deployment', THREE_HOSTS, '--host', host,
+            'mlmpc-host', '--deployment', self.file, '--host', host,
             '--out', str(self.folder(name)), '--key-file', str(key or self.key_of(name)),
             '--param', 'plant.input_timeout_s=1.0', *_sets(sets)])
 
     def coordinator(self, *options: str) -> subprocess.Popen:
         return self.start('coordinator', LAUNCHER_HOST, [
-            'mlmpc-campaign', '--deployment', THREE_HOSTS, '--coordinate',
+            'mlmpc-campaign', '--deployment', self.file, '--coordinate',
             '--key-file', str(self.key_of('coordinator')),
             '--out', str(self.folder('coordinator')), *options])
 
@@ -135,8 +137,10 @@ def _sets(sets) -> list[str]:
 
 
 @pytest.fixture
-def site(tmp_path):
-    s = Site(tmp_path)
+def site(tmp_path, request):
+    """The site of the test's deployment (parametrize `deployment` indirectly; default
+    three_hosts.yaml)."""
+    s = Site(tmp_path, getattr(request, 'param', THREE_HOSTS))
     try:
         yield s
     finally:
@@ -189,7 +193,7 @@ def test_three_agents_give_the_one_host_numbers_each_in_its_own_folder(site, tmp
         assert not list(site.folder(host).glob('batch_*')), host
     made = {p.relative_to(tmp_path).parts[0] for p in tmp_path.rglob('*') if p.is_file()}
     assert made == {'keys', 'offline', 'coordinator', *site.deployment.hosts}
-    assert json.loads((site.folder('coordinator') / 'summary.json').read_text())['refused'] == {}
+    assert json.loads((site.folder('coordinator') / 'hosts.json').read_text())['refused'] == {}
 
 
 def test_a_host_with_another_key_is_refused_and_changes_no_number(site, tmp_path):
@@ -200,7 +204,7 @@ def test_a_host_with_another_key_is_refused_and_changes_no_number(site, tmp_path
     site.agent('control', name=STRANGER, on=STRANGER, key=site.key_of(STRANGER, other))
     _start_site(site)
     assert site.wait('coordinator') == 0, site.output('coordinator')
-    doc = json.loads((site.folder('coordinator') / 'summary.json').read_text())
+    doc = json.loads((site.folder('coordinator') / 'hosts.json').read_text())
     assert doc['refused'].get('control', 0) >= 3, doc['refused']
     assert 'refused the beats of a host calling itself' in site.output('coordinator')
     assert site.procs[STRANGER].poll() is None  # still waiting, nothing started
@@ -299,3 +303,25 @@ def test_a_stop_signal_ends_the_agents_nodes_cleanly(site):
     assert site.wait('control', 30) == 128 + signal.SIGTERM
     assert not pid_alive(mpc)
     assert 'restarting' not in site.output('control')
+
+
+FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
+
+
+@pytest.mark.parametrize('site', [str(FLEET_ON_HOSTS)], indirect=True)
+def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
+    """Two units, two to a container: the plants' container on the field host's agent,
+    the MPCs' on the control host's, the learners' on the historian's; each unit equals
+    its own offline campaign to 1e-9 and has its own folder on the learner's host and
+    on the coordinator's."""
+    _start_site(site)
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    for host, (role,) in site.deployment.hosts.items():
+        assert site.wait(host, 30) == 0, site.output(host)
+        assert sorted(p.stem for p in (site.folder(host) / 'logs').glob('*.log')) == \
+            [f'{role}_1'], host
+    plans = plan_fleet(None, ['batches=3', *SHORT], 2, seed=0)
+    for p in plans:
+        offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
+        _same_numbers(summary_entries(site.folder('historian') / p.name), offline)
+        _same_numbers(summary_entries(site.folder('coordinator') / p.name), offline)

@@ -7,8 +7,8 @@ to active over DDS (lifecycle.py, as the launcher does), brings a replaced node 
 every node down through its lifecycle.
 
 Its own folder gets the campaign's summary from the graph's events: summary.json with
-the learner's entry of each batch (from its signed END events), and the hosts' record
-(lost, back, new agents, refused beats). Killed, it leaves the nodes alive and active;
+the learner's entry of each batch (from its signed END events; a fleet: one per unit
+folder), and hosts.json, the hosts' record (lost, back, new agents, refused beats). Killed, it leaves the nodes alive and active;
 started again with `--resume` it goes on with the same folder.
 """
 from __future__ import annotations
@@ -17,12 +17,16 @@ import json
 import os
 import signal
 import time
+from dataclasses import replace
+from functools import partial
+from pathlib import Path
 
 import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from mlmpc_core.atomic import write_json
+from mlmpc_ros import names
 from mlmpc_ros.executors import make_executor, spin_for
 
 from .beats import Beats
@@ -32,9 +36,12 @@ from .deployment import Deployment
 from .host_watch import COORDINATOR, HostWatch
 from .layout import layout
 from .lifecycle import LifecycleManager, TransitionFailed
-from .run_folder import SUMMARY, RunPlan, prepare, provisioned_id
+from .lifecycle_plan import UnitsInTurn
+from .run_folder import SUMMARY, provisioned_id
+from .site_units import site_auth
 
 HOST_TIMEOUT_S = 5.0
+HOSTS = 'hosts.json'  # the hosts' record: lost, back, new agents, refused beats
 
 
 class _Summary:
@@ -66,25 +73,29 @@ def finished(out_dir) -> bool:
         return False
 
 
-def coordinate(deployment: Deployment, plan: RunPlan, key_file, *, progress=None,
+def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
+               nodes_per_process: int = 1, progress=None,
                host_timeout_s: float = HOST_TIMEOUT_S, timeout_s: float | None = None,
                notify=print) -> dict:
-    """Run the campaign of the key over the agents' nodes; returns the summary written.
-    progress(batch, n_batches, entry) as each batch is learned. Raises CampaignFailed
-    (exit code 2: a node refused a transition), Interrupted on a stop signal."""
-    cfg = plan.cfg
-    campaign = prepare(plan, key_file, campaign_id=provisioned_id(key_file))
-    out = plan.out_dir
+    """Run the units' campaigns (site_units: prepared in this host's folder `out`) over
+    the agents' nodes; returns the hosts' record (also in <out>/hosts.json).
+    progress(unit, batch, n_batches, entry) as each batch is learned. Raises
+    CampaignFailed (exit code 2: a node refused a transition), Interrupted on a stop
+    signal."""
+    out = Path(out)
     os.environ.update(deployment.host_env(os.environ), ROS_LOG_DIR=str(out / 'logs' / 'ros'))
-    timeout_s = 120.0 + 60.0 * int(cfg.batches) if timeout_s is None else timeout_s
-    summary = _Summary(out, campaign.campaign_id, plan.resume)
+    if timeout_s is None:
+        timeout_s = 120.0 + 60.0 * max(int(u.cfg.batches) for u in units) \
+            * max(1.0, len(units) / 2)
+    summaries = {u.name: _Summary(u.out_dir, u.campaign.campaign_id, u.resume) for u in units}
 
-    def learned(batch, n_batches, entry):
-        summary.add(entry)
+    def learned(unit, batch, n_batches, entry):
+        summaries[unit].add(entry)
         if progress is not None:
-            progress(batch, n_batches, entry)
+            progress(unit, batch, n_batches, entry)
 
-    procs = layout([''])
+    procs = layout([u.name for u in units], nodes_per_process)
+    proc_named = {p.name: p for p in procs}
     watch = HostWatch({h: [p.name for p in procs if p.role in on]
                        for h, on in deployment.hosts.items()}, host_timeout_s)
     stop: list[int] = []
@@ -95,31 +106,36 @@ def coordinate(deployment: Deployment, plan: RunPlan, key_file, *, progress=None
     executor = make_executor()
     executor.add_node(node)
     started = time.monotonic()
-    follower = None
     try:
-        unit = GraphUnit('', cfg, out, campaign, plan.resume, learned)
-        follower = UnitFollower(unit, node, learner_here=False)
+        followers = {u.name: UnitFollower(replace(u, progress=partial(learned, u.name)), node,
+                                          learner_here=False) for u in units}
         replaced: list[str] = []
 
         def on_refused(host, why):
             if watch.refuse(host) == 1:
                 notify(f'refused the beats of a host calling itself {host!r}: {why}')
 
-        beats = Beats(node, follower.auth, COORDINATOR,
+        beats = Beats(node, site_auth(key_file), COORDINATOR,
                       lambda doc: replaced.extend(watch.beat(doc, time.monotonic(),
                                                              time.time())), on_refused)
-        notify(f'coordinating campaign {campaign.campaign_id} over hosts '
+        notify(f'coordinating campaign {provisioned_id(key_file)} over hosts '
                f"{', '.join(deployment.hosts)}")
-        lifecycle = LifecycleManager(node, [n for p in procs for n in p.node_ids()], notify)
-        while not follower.done:
+        in_turn = UnitsInTurn(list(followers), lambda u: bool(followers[u].current['batch']
+                                                              or followers[u].done))
+        lifecycle = LifecycleManager(
+            node, [i for role in names.ROLES for p in procs if p.role == role
+                   for i in p.node_ids()], notify, gate=in_turn,
+            hosted_by={i: p.name for p in procs if p.container for i in p.node_ids()})
+        while not all(f.done for f in followers.values()):
             if stop:
                 raise Interrupted(stop[0])
             spin_for(executor, LOOP_S)
             now = time.monotonic()
             beats.poll(now, {})
             if replaced:
-                notify(f"node(s) {', '.join(replaced)} replaced: bringing them up again")
-                lifecycle.restarted(list(dict.fromkeys(replaced)))
+                notify(f"process(es) {', '.join(replaced)} replaced: bringing them up again")
+                lifecycle.restarted([i for p in dict.fromkeys(replaced)
+                                     for i in proc_named[p].node_ids()])
                 replaced.clear()
             for host in watch.lost(now, time.time()):
                 notify(f'host {host!r} lost: no beat for {host_timeout_s:g} s')
@@ -129,21 +145,19 @@ def coordinate(deployment: Deployment, plan: RunPlan, key_file, *, progress=None
                 raise CampaignFailed(f'{exc}; the campaign is stopped (the node\'s log is on '
                                      f'its host)', exit_code=2) from exc
             if now - started > timeout_s:
-                raise CampaignFailed(f'campaign not done after {timeout_s:.0f} s; still '
+                raise CampaignFailed(f'campaign not done after {timeout_s:.0f} s; hosts '
                                      f'not heard: {watch.missing() or "none"}')
         lifecycle.shutdown(executor)
-        done = dict(follower.done)
-        summary.write(done={k: v for k, v in done.items() if k != 'entry'},
-                      **watch.report())
-        if 'error' in done:
-            raise CampaignFailed(f'learner stopped the campaign: {done["error"]}')
-        return summary.doc
+        for name, f in followers.items():
+            summaries[name].write(done={k: v for k, v in f.done.items() if k != 'entry'})
+        failed = {n: f.done['error'] for n, f in followers.items() if 'error' in f.done}
+        if failed:
+            raise CampaignFailed(f'learner(s) stopped the campaign: {failed}')
+        return watch.report()
     finally:
-        if follower is not None and not follower.done:  # what was heard, for a resume
-            summary.write(**watch.report())
+        write_json(out / HOSTS, watch.report())  # also what was heard before a stop
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         rclpy.try_shutdown()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-

@@ -36,7 +36,8 @@ from .deployment import Deployment
 from .host_watch import COORDINATOR
 from .layout import layout
 from .processes import Children
-from .run_folder import RunPlan, prepare, provisioned_id
+from .run_folder import provisioned_id
+from .site_units import site_auth
 from .supervise import BACKOFF_S, NotRestarted, Supervisor, wall_iso
 
 LOOP_S = 0.05
@@ -51,20 +52,22 @@ class AgentFailed(RuntimeError):
         self.exit_code = exit_code
 
 
-def run_agent(deployment: Deployment, host: str, plan: RunPlan, key_file, *,
-              node_params: dict | None = None, max_restarts: int = 3,
-              backoff_s=BACKOFF_S, notify=print) -> int:
-    """Run `host`'s nodes until the coordinator has finalized them all (0) or a signal
-    stops the agent (130, 128+N). AgentFailed: a node given up on (1), a bad host or
-    environment (2)."""
+def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: Path,
+              key_file, *, nodes_per_process: int = 1, node_params: dict | None = None,
+              max_restarts: int = 3, backoff_s=BACKOFF_S, notify=print) -> int:
+    """Run `host`'s nodes of these units (site_units: prepared, each in its folder on
+    this host; logs: the host's own) until the coordinator has finalized them all (0) or
+    a signal stops the agent (130, 128+N). AgentFailed: a node given up on (1), a bad
+    host or environment (2)."""
     if host not in deployment.hosts:
         raise AgentFailed(f'host {host!r} is not in the deployment (hosts: '
                           f"{', '.join(deployment.hosts)})", exit_code=2)
-    procs = [p for p in layout(['']) if deployment.host_of(p.role) == host]
-    out, logs = plan.out_dir, plan.out_dir / 'logs'
+    by_name = {u.name: u for u in units}
+    procs = [p for p in layout(list(by_name), nodes_per_process)
+             if deployment.host_of(p.role) == host]
+    proc_named = {p.name: p for p in procs}
+    resume = all(u.resume for u in units)
     earlier = _pids_left(logs / 'pids.json')  # nodes that died with an earlier agent
-    campaign = prepare(plan, key_file, campaign_id=provisioned_id(key_file))
-    unit = GraphUnit('', plan.cfg, out, campaign, plan.resume)
     os.environ.update(deployment.host_env(os.environ), ROS_LOG_DIR=str(logs / 'ros'))
     stop: list[int] = []
     previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
@@ -74,22 +77,23 @@ def run_agent(deployment: Deployment, host: str, plan: RunPlan, key_file, *,
     executor = make_executor()
     executor.add_node(node)
     try:
-        follower = UnitFollower(unit, node)
+        followers = {u.name: UnitFollower(u, node) for u in units}
         heard = {'coordinator': False, 'refused': set()}
 
         def on_beat(doc):
             if doc['host'] == COORDINATOR and not heard['coordinator']:
                 heard['coordinator'] = True
-                notify(f'coordinator of campaign {campaign.campaign_id} heard')
+                notify('coordinator of this campaign heard')
 
         def on_refused(named, why):
             if named == COORDINATOR and why not in heard['refused']:
                 heard['refused'].add(why)
                 notify(f'refused a coordinator: {why}')
 
-        beats = Beats(node, follower.auth, host, on_beat, on_refused)
-        notify(f'host {host}: nodes {", ".join(p.name for p in procs)}; campaign '
-               f'{campaign.campaign_id}; waiting for its coordinator')
+        beats = Beats(node, site_auth(key_file), host, on_beat, on_refused)
+        notify(f'host {host}: processes {", ".join(p.name for p in procs)}; campaign '
+               f'{provisioned_id(key_file)}; waiting for its coordinator')
+        logs.mkdir(parents=True, exist_ok=True)
         with Children(logs, pids_file=logs / 'pids.json') as children:
             supervisor = Supervisor(children, [p.name for p in procs], notify,
                                     max_restarts=max_restarts, backoff_s=backoff_s,
@@ -103,27 +107,37 @@ def run_agent(deployment: Deployment, host: str, plan: RunPlan, key_file, *,
                 beats.poll(now, {n: c.pid for n, c in children.procs.items()})
                 if not running and heard['coordinator']:
                     running = True
-                    banner = f'joined {wall_iso(time.time())}' if plan.resume else None
+                    banner = f'joined {wall_iso(time.time())}' if resume else None
                     for proc in procs:
                         children.start(proc.name, process_argv(
-                            proc, {'': unit}, node_params or {}, logs),
-                            append=plan.resume, banner=banner)
+                            proc, by_name, node_params or {}, logs),
+                            append=resume, banner=banner)
                     joined = now
                 if not running:
                     continue
-                if earlier and (follower.current['batch'] or now - joined > ANNOUNCE_WAIT_S):
+                if earlier and (all(f.current['batch'] for f in followers.values())
+                                or now - joined > ANNOUNCE_WAIT_S):
                     for proc in procs:  # in the batch the plant last started
                         child = children.procs.get(proc.name)
                         if proc.name in earlier and child is not None:
-                            follower.report_restart(node, _replaced(
-                                proc, earlier[proc.name], child.pid, follower))
+                            for u in proc.units:
+                                followers[u].report_restart(node, _replaced(
+                                    proc, earlier[proc.name], child.pid, followers[u]))
                     earlier = {}
                 try:
-                    restarted, _ = supervisor.poll(now, lambda _n: follower.batch_in_progress())
+                    restarted, _ = supervisor.poll(now, lambda name: {
+                        'in_progress': {u: followers[u].batch_in_progress()
+                                        for u in proc_named[name].units}})
                 except NotRestarted as exc:
                     raise AgentFailed(str(exc)) from exc
                 for name, record in restarted:
-                    follower.report_restart(node, {**record, 'node': name})
+                    proc = proc_named[name]
+                    in_progress = record.pop('in_progress')
+                    record['node'] = proc.role
+                    if proc.container:
+                        record['process'] = proc.name
+                    for u in proc.units:
+                        followers[u].report_restart(node, {**record, **in_progress[u]})
             notify(f'host {host}: every node finalized; the campaign is over here')
             return 0
     finally:
@@ -146,6 +160,7 @@ def _replaced(proc, pid_old: int, pid_new: int, follower) -> dict:
     not known: -1), started again by this one."""
     now = time.time()
     earlier = [r for r in follower.restarts if r.get('node') == proc.role]
-    return {'node': proc.role, 'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new,
+    return {'node': proc.role, **({'process': proc.name} if proc.container else {}),
+            'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new,
             'restart': len(earlier) + 1, 'died_at_wall': now, 'restarted_at_wall': now,
             'with_agent': True, **follower.batch_in_progress()}

@@ -182,11 +182,12 @@ def check_key_file(path) -> Path:
     return path
 
 
-def provisioned_id(key_file) -> str:
-    """The campaign id of a provisioned key: every host given the key derives the same
-    id with no word exchanged, and a host with another key another id."""
+def provisioned_id(key_file, unit: str = '') -> str:
+    """The campaign id of a provisioned key (of one unit of a fleet: each its own):
+    every host given the key derives the same id with no word exchanged, and a host with
+    another key another id."""
     key = load_key(check_key_file(key_file))
-    return hashlib.sha256(b'mlmpc campaign id\0' + key).hexdigest()[:16]
+    return hashlib.sha256(b'mlmpc campaign id\0' + unit.encode() + b'\0' + key).hexdigest()[:16]
 
 
 def new_campaign(out_dir, key_file=None, campaign_id: str | None = None) -> Campaign:

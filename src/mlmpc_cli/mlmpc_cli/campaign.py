@@ -159,40 +159,48 @@ def run_fleet(ap, args, deployment) -> int:
 def run_coordinator(ap, args, deployment) -> int:
     """--coordinate: the campaign of the key over the agents' nodes; this host's folder
     gets the summary from the graph's events."""
-    if deployment is None or not deployment.placed or deployment.fleet is not None \
-            or not args.key_file or args.offline or args.hmi or args.fleet is not None:
-        ap.error('--coordinate needs --deployment with hosts: (no fleet:) and --key-file, '
-                 'and goes with neither --offline, --hmi nor --fleet')
+    if deployment is None or not deployment.placed or not args.key_file or args.offline \
+            or args.hmi or args.fleet is not None:
+        ap.error('--coordinate needs --deployment with hosts: and --key-file, and goes '
+                 'with neither --offline, --hmi nor --fleet (a fleet: the file\'s fleet:)')
     if not args.host_timeout > 0:
         ap.error('--host-timeout must be > 0')
     if graph_missing():
         return 2
+    from mlmpc_bringup.coordinator import coordinate, finished
+    from mlmpc_bringup.site_units import fleet_units, single_unit
+    out = Path(args.out).resolve()
     try:
-        given = None if args.resume and not args.config and not args.set \
-            else load_config(args.config, args.set)
-        plan = plan_run(Path(args.out), given, resume=args.resume, force=args.force)
+        if deployment.fleet is not None:
+            if args.resume:
+                ap.error('--resume does not go with a fleet across hosts')
+            units = fleet_units(deployment, args.config, args.set, out, args.key_file,
+                                force=args.force, rejoin=False)
+        else:
+            given = None if args.resume and not args.config and not args.set \
+                else load_config(args.config, args.set)
+            plan = plan_run(out, given, resume=args.resume, force=args.force)
+            if plan.mode == 'complete':
+                if finished(plan.out_dir):
+                    print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
+                    return 0
+                plan = replace(plan, mode='resume')  # every entry heard, nodes not shut down
+            units = [single_unit(plan, args.key_file)]
     except (ConfigError, RunFolderError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
-    from mlmpc_bringup.coordinator import coordinate, finished
-    if plan.mode == 'complete':
-        if finished(plan.out_dir):
-            print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
-            return 0
-        plan = replace(plan, mode='resume')  # every entry heard, the nodes not shut down
 
-    def run():
-        return coordinate(deployment, plan, args.key_file, progress=print_progress,
-                          host_timeout_s=args.host_timeout, notify=say)
-    try:
-        doc, code = through_graph('campaign', run)
-    except RunFolderError as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 2
+    def progress(unit, batch, n_batches, entry):
+        print_progress(batch, n_batches, entry, prefix=f'{unit}  ' if unit else '')
+
+    record, code = through_graph('campaign', lambda: coordinate(
+        deployment, units, out, args.key_file, progress=progress, notify=say,
+        nodes_per_process=getattr(deployment.fleet, 'nodes_per_process', 1),
+        host_timeout_s=args.host_timeout))
     if code is not None:
         return code
-    say(f"{len(doc['batches'])} batches, summary in {plan.out_dir / 'summary.json'}; "
-        f"beats refused: {doc['refused'] or 'none'}")
+    say(f"{len(units)} unit(s) done, summary in {out}; beats refused: "
+        f"{record['refused'] or 'none'}")
     return 0
 
 

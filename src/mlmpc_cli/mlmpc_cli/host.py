@@ -4,7 +4,8 @@
     mlmpc-host --deployment plant.yaml --host control --out /var/lib/mlmpc \\
         --key-file /etc/mlmpc/campaign.key --config reactor.yaml
 
-Every host is given the same deployment file, config (--config, --set) and key. The
+Every host is given the same deployment file, config (--config, --set) and key; with a
+`fleet:` section the agent runs its role's unit containers, each unit in <out>/unit_NN. The
 nodes start once the coordinator (`mlmpc-campaign --deployment FILE --coordinate`) is
 heard. A folder that holds this campaign is joined again (an agent started again goes
 on); one that holds another is refused unless --force. Exit codes: 0 the campaign is
@@ -43,29 +44,34 @@ def main(argv=None) -> int:
         return 2
     from mlmpc_bringup.deployment import DeploymentError, load as load_deployment
     from mlmpc_bringup.host_agent import AgentFailed, run_agent
+    from mlmpc_bringup.site_units import fleet_units, single_unit
     from mlmpc_ros.names import ROLES
     try:
         deployment = load_deployment(args.deployment, list(ROLES))
-        if not deployment.placed or deployment.fleet is not None:
-            raise DeploymentError(f'{args.deployment}: an agent needs hosts: and no fleet:')
-        cfg = load_config(args.config, args.set)
-        out = Path(args.out)
-        plan = plan_run(out, cfg, resume=holds_campaign(out) and not args.force,
-                        force=args.force)
+        if not deployment.placed:
+            raise DeploymentError(f'{args.deployment}: an agent needs hosts:')
+        out = Path(args.out).resolve()
+        if deployment.fleet is not None:
+            units = fleet_units(deployment, args.config, args.set, out, args.key_file,
+                                force=args.force)
+        else:
+            plan = plan_run(out, load_config(args.config, args.set),
+                            resume=holds_campaign(out) and not args.force, force=args.force)
+            if plan.mode == 'complete':
+                say(f'the campaign in {plan.out_dir} is already complete; nothing to do')
+                return 0
+            units = [single_unit(plan, args.key_file)]
     except (DeploymentError, ConfigError, RunFolderError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
-    if plan.mode == 'complete':
-        say(f'the campaign in {plan.out_dir} is already complete; nothing to do')
-        return 0
     try:
-        return run_agent(deployment, args.host, plan, args.key_file,
+        return run_agent(deployment, args.host, units, out / 'logs', args.key_file,
+                         nodes_per_process=getattr(deployment.fleet, 'nodes_per_process', 1),
                          node_params=parse_node_params(ap, args),
                          max_restarts=args.max_restarts, notify=say)
-    except (AgentFailed, RunFolderError, DeploymentError) as exc:
+    except (AgentFailed, DeploymentError) as exc:
         say(f'agent failed: {exc}', sys.stderr)
         return getattr(exc, 'exit_code', 2)
-
 
 if __name__ == '__main__':
     sys.exit(main())
