@@ -48,7 +48,9 @@ class Site:
         self.procs: dict[str, subprocess.Popen] = {}
         self.node_pids: set[int] = set()
         self.keys = tmp / 'keys'
-        self.key = create_key_file(self.keys / 'campaign.key')  # "mlmpc-campaign-key new"
+        self.key = self.keys / 'campaign.key'
+        subprocess.run(['mlmpc-campaign-key', 'new', str(self.key)], check=True,
+                       capture_output=True)
 
     def folder(self, name: str) -> Path:
         return self.tmp / name

@@ -310,22 +310,15 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                                          exit_code=2) from exc
                 now = time.monotonic()
                 try:
-                    restarted, others = supervisor.poll(now, lambda name: {
-                        'in_progress': {u: followers[u].batch_in_progress()
-                                        for u in proc_named[name].units}})
+                    restarted, others = supervisor.poll(
+                        now, lambda name: in_progress(followers, proc_named[name]))
                 except NotRestarted as exc:
                     raise CampaignFailed(str(exc)) from exc
                 for _name, pid, code in others:  # the screen: not the campaign's success
                     hmi.on_exit(pid, code, now)
                 for name, record in restarted:
-                    proc = proc_named[name]
-                    in_progress = record.pop('in_progress')
-                    record['node'] = proc.role
-                    if proc.container:
-                        record['process'] = proc.name
-                    lifecycle.restarted(proc.node_ids())
-                    for unit in proc.units:
-                        followers[unit].report_restart(node, {**record, **in_progress[unit]})
+                    lifecycle.restarted(proc_named[name].node_ids())
+                    report_restart(followers, node, proc_named[name], record)
                 if hmi is not None:
                     hmi.poll(now)
                 if time.monotonic() - started > timeout_s:
@@ -345,6 +338,23 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
     return {'units': {name: {**f.done, 'restarts': f.restarts[f.earlier:]}
                       for name, f in followers.items()},
             'wall_s': time.monotonic() - started, 'exit_codes': codes}
+
+
+def in_progress(followers: dict, proc: GraphProcess) -> dict:
+    """What a restart record of `proc` keeps from the moment it died: the batch each of
+    its units was in."""
+    return {'in_progress': {u: followers[u].batch_in_progress() for u in proc.units}}
+
+
+def report_restart(followers: dict, node: Node, proc: GraphProcess, record: dict) -> None:
+    """A restart of `proc` (supervise.Supervisor's record) announced and recorded for
+    each unit whose node it hosts."""
+    batches = record.pop('in_progress')
+    record['node'] = proc.role
+    if proc.container:
+        record['process'] = proc.name
+    for unit in proc.units:
+        followers[unit].report_restart(node, {**record, **batches[unit]})
 
 
 def process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> list[str]:

@@ -8,8 +8,9 @@ every node down through its lifecycle.
 
 Its own folder gets the campaign's summary from the graph's events: summary.json with
 the learner's entry of each batch (from its signed END events; a fleet: one per unit
-folder), and hosts.json, the hosts' record (lost, back, new agents, refused beats). Killed, it leaves the nodes alive and active;
-started again with `--resume` it goes on with the same folder.
+folder), and hosts.json, the hosts' record (lost, back, new agents, refused beats).
+Killed, it leaves the nodes alive and active; started again with `--resume` it goes on
+with the same folder.
 """
 from __future__ import annotations
 

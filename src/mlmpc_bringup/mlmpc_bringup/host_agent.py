@@ -31,7 +31,8 @@ from rclpy.signals import SignalHandlerOptions
 from mlmpc_ros.executors import make_executor, spin_for
 
 from .beats import Beats
-from .campaign import STOP_SIGNALS, GraphUnit, UnitFollower, process_argv
+from .campaign import (STOP_SIGNALS, GraphUnit, UnitFollower, in_progress, process_argv,
+                       report_restart)
 from .deployment import Deployment
 from .host_watch import COORDINATOR
 from .layout import layout
@@ -120,24 +121,16 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
                     for proc in procs:  # in the batch the plant last started
                         child = children.procs.get(proc.name)
                         if proc.name in earlier and child is not None:
-                            for u in proc.units:
-                                followers[u].report_restart(node, _replaced(
-                                    proc, earlier[proc.name], child.pid, followers[u]))
+                            report_restart(followers, node, proc, _replaced(
+                                earlier[proc.name], child.pid, in_progress(followers, proc)))
                     earlier = {}
                 try:
-                    restarted, _ = supervisor.poll(now, lambda name: {
-                        'in_progress': {u: followers[u].batch_in_progress()
-                                        for u in proc_named[name].units}})
+                    restarted, _ = supervisor.poll(
+                        now, lambda name: in_progress(followers, proc_named[name]))
                 except NotRestarted as exc:
                     raise AgentFailed(str(exc)) from exc
                 for name, record in restarted:
-                    proc = proc_named[name]
-                    in_progress = record.pop('in_progress')
-                    record['node'] = proc.role
-                    if proc.container:
-                        record['process'] = proc.name
-                    for u in proc.units:
-                        followers[u].report_restart(node, {**record, **in_progress[u]})
+                    report_restart(followers, node, proc_named[name], record)
             notify(f'host {host}: every node finalized; the campaign is over here')
             return 0
     finally:
@@ -155,12 +148,9 @@ def _pids_left(path: Path) -> dict:
         return {}
 
 
-def _replaced(proc, pid_old: int, pid_new: int, follower) -> dict:
+def _replaced(pid_old: int, pid_new: int, batches: dict) -> dict:
     """The record of a node that died with the agent before this one (its exit code is
     not known: -1), started again by this one."""
     now = time.time()
-    earlier = [r for r in follower.restarts if r.get('node') == proc.role]
-    return {'node': proc.role, **({'process': proc.name} if proc.container else {}),
-            'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new,
-            'restart': len(earlier) + 1, 'died_at_wall': now, 'restarted_at_wall': now,
-            'with_agent': True, **follower.batch_in_progress()}
+    return {'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new, 'restart': 1,
+            'died_at_wall': now, 'restarted_at_wall': now, 'with_agent': True, **batches}

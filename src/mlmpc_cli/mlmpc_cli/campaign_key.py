@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mlmpc_bringup.run_folder import provisioned_id
+from mlmpc_bringup.run_folder import RunFolderError, provisioned_id
 from mlmpc_ros.auth import create_key_file
 
 
@@ -25,7 +25,11 @@ def main(argv=None) -> int:
             print(f'error: {path} exists; a key is never overwritten', file=sys.stderr)
             return 2
         create_key_file(path)
-    print(f'campaign {provisioned_id(path)}: key {path.resolve()}')
+    try:
+        print(f'campaign {provisioned_id(path)}: key {path.resolve()}')
+    except RunFolderError as exc:  # `id` of a file that is not a usable key
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
     return 0
 
 

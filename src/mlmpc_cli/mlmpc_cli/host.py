@@ -73,5 +73,6 @@ def main(argv=None) -> int:
         say(f'agent failed: {exc}', sys.stderr)
         return getattr(exc, 'exit_code', 2)
 
+
 if __name__ == '__main__':
     sys.exit(main())
