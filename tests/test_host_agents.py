@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import shutil
 import signal
 import subprocess
@@ -327,3 +328,24 @@ def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
         offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
         _same_numbers(summary_entries(site.folder('historian') / p.name), offline)
         _same_numbers(summary_entries(site.folder('coordinator') / p.name), offline)
+
+
+def test_a_node_killed_under_its_agent_is_restarted_by_it(site, tmp_path):
+    """The MPC SIGKILLed mid-batch: its agent restarts it (the launcher's policy),
+    announces it, records it in its own folder, and the coordinator brings the new MPC
+    up from the PID change in the agent's beat; the campaign completes."""
+    sets = ('plant.batch_minutes=80.0',)
+    _start_site(site, *sets)
+    site.wait_for('batch 1 log', (site.folder('historian') / 'batch_001.mcap').is_file)
+    time.sleep(0.5)
+    [mpc] = site.pids('control').values()
+    os.kill(mpc, signal.SIGKILL)
+    assert site.wait('coordinator', 240) == 0, site.output('coordinator')
+    assert 'restarting in 0.5 s (restart 1 of 3)' in site.output('control')
+    assert 'replaced' in site.output('coordinator') and 'lost' not in site.output('coordinator')
+    [record] = json.loads((site.folder('control') / 'logs' / 'restarts.json').read_text())
+    assert (record['node'], record['pid_old'], record['exit_code']) == ('mpc', mpc, -9)
+    entries = summary_entries(site.folder('historian'))
+    assert [e['batch'] for e in entries] == [1, 2, 3]
+    cut = next(e for e in entries if e['batch'] == record['batch'])
+    assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
