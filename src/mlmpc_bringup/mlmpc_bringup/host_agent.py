@@ -58,8 +58,8 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
               max_restarts: int = 3, backoff_s=BACKOFF_S, notify=print) -> int:
     """Run `host`'s nodes of these units (site_units: prepared, each in its folder on
     this host; logs: the host's own) until the coordinator has finalized them all (0) or
-    a signal stops the agent (130, 128+N). AgentFailed: a node given up on (1), a bad
-    host or environment (2)."""
+    a signal stops the agent (130, 128+N). AgentFailed: a node given up on (1; 2 if it
+    exited with a bad config or parameter), a bad host or environment (2)."""
     if host not in deployment.hosts:
         raise AgentFailed(f'host {host!r} is not in the deployment (hosts: '
                           f"{', '.join(deployment.hosts)})", exit_code=2)
@@ -128,7 +128,7 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
                     restarted, _ = supervisor.poll(
                         now, lambda name: in_progress(followers, proc_named[name]))
                 except NotRestarted as exc:
-                    raise AgentFailed(str(exc)) from exc
+                    raise AgentFailed(str(exc), 2 if exc.config_error else 1) from exc
                 for name, record in restarted:
                     report_restart(followers, node, proc_named[name], record)
             notify(f'host {host}: every node finalized; the campaign is over here')

@@ -10,14 +10,18 @@ from datetime import datetime, timezone
 
 from mlmpc_ros import names
 
-from .respawn import GiveUp, RestartPolicy
+from .respawn import CONFIG_ERROR_EXIT, GiveUp, RestartPolicy
 
 BACKOFF_S = (0.5, 1.0, 2.0)
 
 
 class NotRestarted(RuntimeError):
     """A supervised child died and is not started again; the message says why, with the
-    tail of its log."""
+    tail of its log. config_error: it exited with the code of a bad config or parameter."""
+
+    def __init__(self, message: str, config_error: bool = False):
+        super().__init__(message)
+        self.config_error = config_error
 
 
 class Supervisor:
@@ -54,7 +58,8 @@ class Supervisor:
             decision = self.policies[name].on_exit(code, now)
             if isinstance(decision, GiveUp):
                 raise NotRestarted(f'{what} (pid {pid}) exited with code {code}: '
-                                   f'{decision.reason}; not restarted:\n{tail}')
+                                   f'{decision.reason}; not restarted:\n{tail}',
+                                   config_error=code == CONFIG_ERROR_EXIT)
             self.notify(f'{what} (pid {pid}) exited with code {code}: restarting in '
                         f'{decision.delay_s:g} s (restart {decision.restart} of '
                         f'{decision.limit})')

@@ -10,7 +10,8 @@ nodes start once the coordinator (`mlmpc-campaign --deployment FILE --coordinate
 heard. A folder that holds this campaign is joined again (an agent started again goes
 on); one that holds another is refused unless --force. Exit codes: 0 the campaign is
 over (the coordinator finalized every node here), 1 a node was given up on, 2 bad
-options, config, key or folder (nothing started), 130 SIGINT, 128+N another signal N.
+options, config, key or folder (nothing started) or a node that exited with a bad config
+or parameter, 130 SIGINT, 128+N another signal N.
 """
 import argparse
 import sys
