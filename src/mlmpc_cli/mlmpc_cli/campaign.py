@@ -12,6 +12,7 @@ import argparse
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mlmpc_bringup.run_folder import RunFolderError, plan_run, prepare
@@ -155,6 +156,54 @@ def run_fleet(ap, args, deployment) -> int:
     return 1 if failed else 0
 
 
+def run_coordinator(ap, args, deployment) -> int:
+    """--coordinate: the campaign of the key over the agents' nodes; this host's folder
+    gets the summary from the graph's events."""
+    if deployment is None or not deployment.placed or not args.key_file or args.offline \
+            or args.hmi or args.fleet is not None:
+        ap.error('--coordinate needs --deployment with hosts: and --key-file, and goes '
+                 'with neither --offline, --hmi nor --fleet (a fleet: the file\'s fleet:)')
+    if not args.host_timeout > 0:
+        ap.error('--host-timeout must be > 0')
+    if graph_missing():
+        return 2
+    from mlmpc_bringup.coordinator import coordinate, finished
+    from mlmpc_bringup.site_units import fleet_units, single_unit
+    out = Path(args.out).resolve()
+    try:
+        if deployment.fleet is not None:
+            if args.resume:
+                ap.error('--resume does not go with a fleet across hosts')
+            units = fleet_units(deployment, args.config, args.set, out, args.key_file,
+                                force=args.force, rejoin=False)
+        else:
+            given = None if args.resume and not args.config and not args.set \
+                else load_config(args.config, args.set)
+            plan = plan_run(out, given, resume=args.resume, force=args.force)
+            if plan.mode == 'complete':
+                if finished(plan.out_dir):
+                    print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
+                    return 0
+                plan = replace(plan, mode='resume')  # every entry heard, nodes not shut down
+            units = [single_unit(plan, args.key_file)]
+    except (ConfigError, RunFolderError) as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+
+    def progress(unit, batch, n_batches, entry):
+        print_progress(batch, n_batches, entry, prefix=f'{unit}  ' if unit else '')
+
+    record, code = through_graph('campaign', lambda: coordinate(
+        deployment, units, out, args.key_file, progress=progress, notify=say,
+        nodes_per_process=getattr(deployment.fleet, 'nodes_per_process', 1),
+        host_timeout_s=args.host_timeout))
+    if code is not None:
+        return code
+    say(f"{len(units)} unit(s) done, summary in {out}; beats refused: "
+        f"{record['refused'] or 'none'}")
+    return 0
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -204,6 +253,11 @@ def main(argv=None) -> int:
                          "(DIR: that fleet's folder) or from one unit (DIR: its folder)")
     ap.add_argument('--nodes-per-process', type=int, metavar='K',
                     help='fleet, ROS mode: nodes of one role hosted by one process (default 8)')
+    ap.add_argument('--coordinate', action='store_true',
+                    help='with --deployment and --key-file: start nothing; drive the nodes '
+                         "the hosts' agents (mlmpc-host) start, over DDS")
+    ap.add_argument('--host-timeout', type=float, default=5.0, metavar='S',
+                    help='--coordinate: a host whose agent is not heard for S s is lost')
     args = ap.parse_args(argv)
     if args.max_restarts < 0:
         ap.error('--max-restarts must be >= 0')
@@ -221,6 +275,8 @@ def main(argv=None) -> int:
         if deployment.placed and (args.offline or args.hmi):
             ap.error('--deployment with hosts needs ROS mode, and does not go with --hmi (the '
                      "screen serves on this host's loopback)")
+    if args.coordinate:
+        return run_coordinator(ap, args, deployment)
     if args.fleet is not None or (deployment is not None and deployment.fleet is not None):
         return run_fleet(ap, args, deployment)
     if args.fleet_seed is not None or args.nodes_per_process is not None \
