@@ -13,18 +13,23 @@ from dataclasses import dataclass, field
 
 class FaultKind(enum.Enum):
     ABORTED_ATTEMPT = 'aborted_attempt'      # an earlier attempt of the batch was cut
+    STOPPED_ATTEMPT = 'stopped_attempt'      # an operator STOPped an earlier attempt
     NODE_RESTART = 'node_restart'            # the launcher replaced a node
     MISSING_END = 'missing_end'              # learned without the plant's END
     HELD_SAMPLES = 'held_samples'            # intervals that got the plant's safe input
+    OPERATOR_HOLD = 'operator_hold'          # intervals an operator HELD (ISA-88 HELD)
     LATE_INPUTS = 'late_inputs'              # inputs that came after the plant moved on
     UNRECORDED_PROPOSALS = 'unrecorded_proposals'  # applied inputs whose proposal is lost
     MPC_JOINED = 'mpc_joined'                # a (re)started MPC joined mid-batch
     DROPPED_MESSAGES = 'dropped_messages'    # messages dropped by the nodes, by node
 
 
-# the kinds that mean the run itself ran degraded (NODE_RESTART: only one during the run)
+# the kinds that mean the run itself ran degraded (NODE_RESTART: only one during the run).
+# A batch an operator held is learned from, marked degraded: its samples are the plant's
+# true response to the inputs it applied (docs/LEARNING.md); a STOPPED or ABORTED attempt
+# is never learned from, and the batch runs again.
 DEGRADING = frozenset({FaultKind.HELD_SAMPLES, FaultKind.LATE_INPUTS, FaultKind.MPC_JOINED,
-                       FaultKind.MISSING_END})
+                       FaultKind.MISSING_END, FaultKind.OPERATOR_HOLD})
 SET_ASIDE = 'set aside when the campaign was picked up'
 
 
@@ -37,8 +42,11 @@ class Fault:
         return {'kind': self.kind.value, **self.detail}
 
     @classmethod
-    def aborted_attempt(cls, attempt: int, reason: str, log: str, dropped: dict) -> Fault:
-        return cls(FaultKind.ABORTED_ATTEMPT, {'attempt': attempt, 'reason': reason,
+    def aborted_attempt(cls, attempt: int, reason: str, log: str, dropped: dict,
+                        stopped: bool = False) -> Fault:
+        """A cut attempt: aborted (a fault, or ABORT), or stopped by an operator."""
+        kind = FaultKind.STOPPED_ATTEMPT if stopped else FaultKind.ABORTED_ATTEMPT
+        return cls(kind, {'attempt': attempt, 'reason': reason,
                                                'log': log, 'dropped': dropped})
 
     @classmethod
@@ -58,7 +66,8 @@ class Fault:
 
     @classmethod
     def samples(cls, kind: FaultKind, samples: list) -> Fault:
-        """HELD_SAMPLES, LATE_INPUTS or UNRECORDED_PROPOSALS at these samples."""
+        """HELD_SAMPLES, OPERATOR_HOLD, LATE_INPUTS or UNRECORDED_PROPOSALS at these
+        samples."""
         return cls(kind, {'count': len(samples), 'samples': samples})
 
     @classmethod
@@ -73,13 +82,15 @@ class Fault:
 
 
 def run_faults(heard: list[Fault], held: list, late: list, unrecorded: list,
-               joined: int | None, dropped: dict) -> list[Fault]:
+               joined: int | None, dropped: dict, operator_held: list = ()) -> list[Fault]:
     """Every fault of a run: those heard while it ran (in order), then what its record
     shows. An unrecorded proposal does not degrade the run: the MPC ran the sample, only
     its copy was lost."""
     faults = list(heard)
     if held:
         faults.append(Fault.samples(FaultKind.HELD_SAMPLES, held))
+    if operator_held:
+        faults.append(Fault.samples(FaultKind.OPERATOR_HOLD, list(operator_held)))
     if late:
         faults.append(Fault.samples(FaultKind.LATE_INPUTS, late))
     if unrecorded:
@@ -92,8 +103,8 @@ def run_faults(heard: list[Fault], held: list, late: list, unrecorded: list,
 
 
 def degraded(faults: list[Fault], run_started_wall: float) -> bool:
-    """The run learned from was itself hit: held or late inputs, an MPC that joined, no
-    END, or a node restarted while it ran. A restart before it began (which aborted an
+    """The run learned from was itself hit: held or late inputs, an operator hold, an MPC
+    that joined, no END, or a node restarted while it ran. A restart before it began (which aborted an
     earlier attempt or came between batches) is in the faults only."""
     return any(f.kind in DEGRADING or (
         f.kind == FaultKind.NODE_RESTART
