@@ -16,6 +16,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/GetStatus.srv"
   "srv/GetModel.srv"
   "srv/ChangeNodeState.srv"
+  "srv/PlantCommand.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

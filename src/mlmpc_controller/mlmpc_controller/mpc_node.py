@@ -18,6 +18,11 @@ A (re)started MPC asks the learner (`/learner/get_model`) where the campaign sta
 model and memory of the batch in progress, which it then joins at the plant's next sample.
 When it closes a batch it publishes its counts (REPORT on /mpc/events).
 
+While the plant says its unit is held by an operator (the measurement's ISA-88 phase:
+HOLDING, HELD, RESTARTING) the MPC pauses: no QP, no input, no fallback counted; it
+follows the applied input and rejoins at the plant's next RUNNING sample with the model
+and memory it holds.
+
 Lifecycle (mlmpc_ros.managed): configure builds the controller; only an active MPC takes
 measurements and model updates (an inactive one answers 'waiting'). Deactivated, it stops
 proposing inputs (the plant holds its safe input); activated again, it rejoins as a
@@ -34,6 +39,7 @@ from rclpy.clock import Clock, ClockType
 from mlmpc_core.answers import status_of
 from mlmpc_core.controllers import control
 from mlmpc_core.methods import make_controller, make_learner
+from mlmpc_core.phase import OPERATOR_HOLD
 from mlmpc_core.model_check import memory_rejection, model_rejection
 from mlmpc_core.plants import io_sizes
 from mlmpc_core.sequence import Drops, MeasurementSequence, model_run_rejection
@@ -47,6 +53,8 @@ from mlmpc_ros.diagnostics import controller_values
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import read_auth, read_config
 from mlmpc_ros.spin import run_node
+
+PAUSED = frozenset(s.value for s in OPERATOR_HOLD)
 
 
 class MpcNode(ManagedNode):
@@ -266,6 +274,8 @@ class MpcNode(ManagedNode):
             self.controller.align(k, float(msg.u_applied[0]))
         if k >= self.K:  # the batch's last sample: no input needed
             self._close()
+            return
+        if msg.phase in PAUSED:
             return
         m = measurement_from_msg(msg)
         if not np.all(np.isfinite(m.y)) or not np.all(np.isfinite(m.x)):

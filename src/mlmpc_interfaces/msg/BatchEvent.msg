@@ -9,6 +9,8 @@ uint8 CAMPAIGN_DONE=4
 uint8 ABORTED=5            # this attempt of `batch` was abandoned (a fault); it runs again
 uint8 REPORT=6             # the MPC's counts for the attempt (dropped messages, fallbacks)
 uint8 NODE_RESTARTED=7     # the launcher replaced a node that died (detail: node, exit code)
+uint8 PHASE=8              # the plant's ISA-88 phase state changed (detail: the change)
+uint8 STOPPED=9            # an operator STOPped this attempt; it is kept, never learned from
 std_msgs/Header header
 string campaign
 uint32 batch

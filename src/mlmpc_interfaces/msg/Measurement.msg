@@ -6,6 +6,7 @@ uint8 INPUT_NONE=0      # k = 0: no interval has ended yet
 uint8 INPUT_FRESH=1     # the MPC's input for sample k-1, in time and valid
 uint8 INPUT_HELD=2      # no input in time (missed): the plant held its safe input
 uint8 INPUT_REJECTED=3  # an input came but was malformed: the plant held its safe input
+uint8 INPUT_OPERATOR_HOLD=4  # an operator held the unit (ISA-88 HELD): its safe input
 std_msgs/Header header
 string campaign         # campaign id (mlmpc_ros.auth)
 uint32 batch            # batch index i, 1-based
@@ -16,4 +17,5 @@ float64[] y             # measured outputs (reactor: [T degC])
 float64[] x             # measured states where measurable (reactor: [T degC, CA mol/l])
 float64[] u_applied     # input held over [t_k-1, t_k); empty at k = 0
 uint8 input_status      # INPUT_* of that interval
+string phase            # the plant's ISA-88 phase state for the interval from this sample
 string mac              # HMAC-SHA256 (hex) over the message with mac empty

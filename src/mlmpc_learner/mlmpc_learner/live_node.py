@@ -10,6 +10,11 @@ At start-up it rebuilds where the campaign stands from its run folder (recovery.
 replaced learner, or a resumed campaign, goes on after the last finished batch. A run cut
 short (the plant died) is set aside as an incomplete attempt and the batch runs again.
 An MPC that (re)starts asks it for the model of the batch in progress (/learner/get_model).
+
+As the batch engine of the unit's ISA-88 phase model (mlmpc_core.phase) it sends RESET
+(/plant/command) and START (StartBatch) for every run; the plant owns the state. A run an
+operator STOPped or ABORTed is kept as a cut attempt, never learned from, and the batch
+runs again; a run an operator held is learned from, marked degraded (mlmpc_core.faults).
 """
 from __future__ import annotations
 
@@ -26,7 +31,7 @@ from mlmpc_core.plants import io_sizes
 from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, Phase, Push, \
     Start
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
-from mlmpc_interfaces.srv import GetModel, GetStatus, StartBatch, UpdateModel
+from mlmpc_interfaces.srv import GetModel, GetStatus, PlantCommand, StartBatch, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
 from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup, \
@@ -82,6 +87,7 @@ class LiveLearnerNode(ManagedNode):
                                                qos.EVENT)
         self.recorder = BatchRecorder(self, self._heard)
         self.start_call = ServiceCall(self, StartBatch, names.START_BATCH)
+        self.reset_call = ServiceCall(self, PlantCommand, names.PLANT_COMMAND)
         self.update_call = ServiceCall(self, UpdateModel, names.UPDATE_MODEL)
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
         self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
@@ -128,6 +134,7 @@ class LiveLearnerNode(ManagedNode):
         self.failures: list[dict] = []
         self.report: dict = {}
         self.last_stamp = None  # sim time of the run's last sample
+        self.cut_stopped = False  # the run being cut was STOPPED by an operator
         self.run_started_wall = 0.0
         self.batch = 0
 
@@ -135,7 +142,7 @@ class LiveLearnerNode(ManagedNode):
         if not self.picked_up:  # deactivated since: from the folder again
             self._fresh_records()
             self._pick_up()
-            self.start_call.last = self.update_call.last = None
+            self.start_call.last = self.update_call.last = self.reset_call.last = None
         self.recorder.release_held()
         self._arm_tick()
 
@@ -185,8 +192,10 @@ class LiveLearnerNode(ManagedNode):
             self._do(self.sup.proposal(msg.sample, now))
         elif topic == names.BATCH_EVENT and msg.event == BatchEvent.END:
             self._do(self.sup.end(now))
-        elif topic == names.BATCH_EVENT and msg.event == BatchEvent.ABORTED:  # it left the run
+        elif topic == names.BATCH_EVENT and msg.event in (BatchEvent.ABORTED,
+                                                          BatchEvent.STOPPED):  # run cut
             reason = json.loads(msg.detail_json or '{}').get('reason', 'the plant aborted')
+            self.cut_stopped = msg.event == BatchEvent.STOPPED
             self._do(self.sup.abort_now(reason, now))
         elif topic == names.MPC_EVENT and msg.event == BatchEvent.REPORT:
             self.report = json.loads(msg.detail_json or '{}')
@@ -220,6 +229,7 @@ class LiveLearnerNode(ManagedNode):
         MPC -> (plant, learner). Volatile samples published before discovery is done
         would be lost, and a lockstep plant would wait for an input that never comes."""
         return (self.start_call.ready() and self.update_call.ready()
+                and self.reset_call.ready()
                 and self.count_publishers(names.MEASUREMENT) >= 1
                 and self.count_subscribers(names.MEASUREMENT) >= 2
                 and self.count_publishers(names.CONTROL_INPUT) >= 1
@@ -274,16 +284,31 @@ class LiveLearnerNode(ManagedNode):
         self._do(actions)
 
     def _start(self, a: Start) -> None:
+        """RESET the unit for the run (refused, and harmless, when it is IDLE already),
+        then START it."""
         run = (a.batch, a.attempt)
         self.run_started_wall = time.time()
         self.filter.follow(run)
         self.report = {}
         self.last_stamp = None
-        if not self.start_call.ready():
+        if not (self.start_call.ready() and self.reset_call.ready()):
             self._do(self.sup.start_answer(RETRY_LATER, 'no answer: the plant service is not up',
                                            time.monotonic()))
             return
-        req = self.auth.sign(StartBatch.Request(batch=a.batch, attempt=a.attempt,
+        req = self.auth.sign(PlantCommand.Request(command='RESET', who='learner',
+                                                  batch=a.batch, attempt=a.attempt,
+                                                  sequence=time.time_ns()))
+        self.reset_call.call(req, lambda f: self._on_reset(run, f))
+
+    def _on_reset(self, run, future) -> None:
+        if self.sup.run != run or self.sup.phase != Phase.STARTING:
+            return
+        res = future.result()
+        if status_of(res) == RETRY_LATER:
+            self._do(self.sup.start_answer(RETRY_LATER, '' if res is None else res.reason,
+                                           time.monotonic()))
+            return
+        req = self.auth.sign(StartBatch.Request(batch=run[0], attempt=run[1],
                                                 scenario_json=''))
         self.start_call.call(req, lambda f: self._on_started(run, f))
 
@@ -306,7 +331,8 @@ class LiveLearnerNode(ManagedNode):
         dest = next_attempt_path(self.out_dir, a.batch)
         tmp.replace(dest)
         self.faults.append(Fault.aborted_attempt(a.attempt, a.reason, dest.name,
-                                                 self.filter.drops.take()))
+                                                 self.filter.drops.take(), self.cut_stopped))
+        self.cut_stopped = False
         self.filter.follow((0, 0))
         self._event(BatchEvent.ABORTED, (a.batch, a.attempt), {'reason': a.reason,
                                                                 'log': dest.name})

@@ -49,6 +49,8 @@ def log_batch(log: dict, path=None) -> int:
 _NOT_FRESH = {MeasurementMsg.INPUT_HELD: 'held', MeasurementMsg.INPUT_REJECTED: 'rejected'}
 # status of an applied input whose proposal is not in the log
 UNRECORDED = 'unrecorded'
+# status of an interval an operator held (ISA-88 HELD): the plant's safe input
+OPERATOR_HOLD = 'operator_hold'
 
 
 def batch_from_log(log: dict, cfg, batch: int):
@@ -74,7 +76,11 @@ def batch_from_log(log: dict, cfg, batch: int):
     results = []
     for k, (u, m) in enumerate(zip(applied, meas[1:])):
         status = _NOT_FRESH.get(int(m.input_status))
-        if status is not None:
+        if int(m.input_status) == MeasurementMsg.INPUT_OPERATOR_HOLD:
+            # the MPC paused by design: no solve, and not a fallback
+            results.append(ControlResult(u=u, status=OPERATOR_HOLD, solve_us=float('nan'),
+                                         fallback=False))
+        elif status is not None:
             results.append(ControlResult(u=u, status=status, solve_us=float('nan'),
                                          fallback=True))
         elif k in proposals:

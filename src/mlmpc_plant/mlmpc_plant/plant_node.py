@@ -18,9 +18,13 @@ Timing modes (parameter `timing_mode`):
 Safe input (`safe_input`): 'hold' keeps the last applied input; a number moves towards that
 value as fast as the delta u bounds allow, inside the input bounds.
 
+ISA-88 phase state (phase_commands.py): the plant owns the unit's state and serves
+/plant/command (HOLD, RESTART, STOP, ABORT, RESET); StartBatch is START, from IDLE.
+Each measurement carries the state, so the MPC pauses while the unit is held.
+
 Lifecycle (mlmpc_ros.managed): configure builds the plant from the config; only an active
 plant starts batches and takes inputs. Deactivated mid-batch it holds its safe input,
-stops the run and publishes ABORTED, and the learner runs the batch again.
+aborts the run (ABORTED), and the learner runs the batch again.
 """
 from __future__ import annotations
 
@@ -32,12 +36,13 @@ import numpy as np
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 
+from mlmpc_core.phase import Command, State
 from mlmpc_core.plants import make_plant
 from mlmpc_core.sequence import Drops, start_rejection
 from mlmpc_core.summary import jsonable
 from mlmpc_core.trajectory_stats import median_p99
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
-from mlmpc_interfaces.srv import GetStatus, StartBatch
+from mlmpc_interfaces.srv import GetStatus, PlantCommand, StartBatch
 from mlmpc_ros import names, qos
 from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
 from mlmpc_ros.convert import measurement_to_msg, stamp
@@ -45,6 +50,8 @@ from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import check_parameters, declare, read_auth, read_config, \
     watch_parameters
 from mlmpc_ros.spin import run_node
+
+from .phase_commands import PhaseCommands
 
 TIMING_MODES = ('lockstep', 'realtime')
 
@@ -71,7 +78,7 @@ def phase_delay(phase: float, period: float, now: float) -> float:
     return (phase * period - now) % period
 
 
-class PlantNode(ManagedNode):
+class PlantNode(PhaseCommands, ManagedNode):
     def __init__(self, **node_options):
         super().__init__('plant', 'plant', **node_options)
         declare(self, 'timing_mode', 'lockstep', 'lockstep | realtime',
@@ -87,6 +94,8 @@ class PlantNode(ManagedNode):
                 'the measurement topic, so sample 0 reaches them')
         declare(self, 'safe_input', 'hold', "input applied when none came in time: 'hold' "
                 '(the last applied) or a value inside the input bounds')
+        declare(self, 'held_sample_s', 0.5, 'lockstep: wall seconds per sample while an '
+                'operator holds the unit (the process keeps evolving)')
         self.u_bounds = (-np.inf, np.inf)  # the config's, once configured
 
         def safe_ok(v):
@@ -99,6 +108,7 @@ class PlantNode(ManagedNode):
             'timing_mode': (lambda v: v in TIMING_MODES and not self.running,
                             f'must be one of {TIMING_MODES}, and not changed mid-batch'),
             'input_timeout_s': (lambda v: v > 0, 'must be > 0'),
+            'held_sample_s': (lambda v: v > 0, 'must be > 0'),
             'rate_factor': (lambda v: v > 0 and not self.running,
                             'must be > 0, and not changed mid-batch'),
             'min_measurement_subscribers': (lambda v: v >= 0, 'must be >= 0'),
@@ -128,6 +138,7 @@ class PlantNode(ManagedNode):
         self.u_fresh = None  # input received for the current sample, if any
         self.published_at = 0.0  # perf_counter of the current sample's measurement
         self.drops = Drops()
+        self._init_phase()
         self._reset_counts()
         self.wall = RosClock(clock_type=ClockType.STEADY_TIME)  # the plant drives sim time
 
@@ -136,6 +147,7 @@ class PlantNode(ManagedNode):
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK_PUB)
         self.create_subscription(ControlInput, names.CONTROL_INPUT, self.on_input, qos.SAMPLE)
         self.create_service(StartBatch, names.START_BATCH, self.on_start_batch)
+        self.create_service(PlantCommand, names.PLANT_COMMAND, self.on_command)
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         self.get_logger().info(
             f'plant {self.cfg.plant.kind}: {self.K} samples of {self.plant.dt} min, '
@@ -143,26 +155,25 @@ class PlantNode(ManagedNode):
 
     def health_values(self) -> dict:  # /diagnostics, 1 Hz
         return {'batch': self.batch, 'attempt': self.attempt, 'sample': self.k,
-                'running': self.running, 'missed_samples': self.missed,
+                'running': self.running, 'phase': self.phase.state.value,
+                'missed_samples': self.missed,
                 'held_inputs': len(self.held), 'rejected_inputs': self.rejected_inputs,
                 'late_inputs': len(self.late), 'dropped': self.drops.total()}
 
     def deactivate(self) -> None:
-        """Leave a running batch safely: the safe input is what the plant holds from now
-        on, the run stops, and ABORTED says so (the learner runs the batch again). A
-        plant that shuts down only stops: its process ends, which the launcher reports."""
+        """Leave a running batch safely: an ABORT by the lifecycle (the safe input is what
+        the plant holds from now on; the learner runs the batch again). A plant that shuts
+        down only stops: its process ends, which the launcher reports."""
         if not self.running:
             return
-        self.u_last = self._safe_input()
-        self._stop()
         if self.shutting_down:
+            self.u_last = self._safe_input()
+            self._stop()
             return
-        reason = f'the plant was deactivated at sample {self.k}'
-        self._event(BatchEvent.ABORTED, json.dumps({'reason': reason,
-                                                    'safe_input': self.u_last.tolist()}))
-        self.get_logger().warn(f'batch {self.batch} attempt {self.attempt}: {reason}; '
-                               f'holding {self.u_last.tolist()}')
-        self._reset_counts()
+        self._changed(self.phase.command(Command.ABORT, 'lifecycle', self.k, time.time()))
+        self._cut('the lifecycle (the plant was deactivated)')
+        self.get_logger().warn(f'batch {self.batch} attempt {self.attempt}: deactivated at '
+                               f'sample {self.k}; holding {self.u_last.tolist()}')
 
     def cleanup(self) -> None:
         self._stop()
@@ -173,6 +184,11 @@ class PlantNode(ManagedNode):
             self.destroy_timer(self.timer)
             self.timer = None
 
+    def _replace_timer(self, period: float, callback) -> None:
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+        self.timer = self.create_timer(period, callback, clock=self.wall)
+
     @property
     def missed(self) -> int:
         """Intervals of the batch that got the safe input because no input came in time."""
@@ -182,6 +198,7 @@ class PlantNode(ManagedNode):
         """Counts of one batch; what comes between batches goes to the next one's END."""
         self.latencies_ms: list[float] = []
         self.held: list[int] = []  # intervals that got the safe input
+        self.operator_held: list[int] = []  # intervals an operator held (ISA-88 HELD)
         self.late: list[int] = []  # samples whose input came after the plant moved on
         self.rejected_inputs = 0
 
@@ -197,6 +214,8 @@ class PlantNode(ManagedNode):
                           f'batch {self.batch} attempt {self.attempt} is still running')
         if not reason:
             reason = start_rejection(run, self.last_started)
+        if not reason and (busy := self._start_allowed()):
+            return answer(response, RETRY_LATER, busy)
         if reason:
             self.drops.add('start_batch', reason)
             self.get_logger().warn(f'start of batch {run[0]} attempt {run[1]} refused: '
@@ -223,6 +242,7 @@ class PlantNode(ManagedNode):
         self.u_last = np.array([float(self.cfg.mpc.u_init)])
         self.u_fresh = None
         self.running = True
+        self._changed(self.phase.command(Command.START, 'learner', 0, time.time()))
         theta = float(self.plant.theta)  # NaN where the plant knows it only at the end
         start = json.dumps({'scenario': scenario,
                             'theta': theta if np.isfinite(theta) else None})
@@ -242,15 +262,13 @@ class PlantNode(ManagedNode):
     def _begin(self, start: str, m0, period: float | None = None) -> None:
         """START and sample 0; then the realtime tick every period, or (lockstep) the
         timeout that fires only when an input is late (reset at every measurement)."""
-        if self.timer is not None:
-            self.destroy_timer(self.timer)
         self._event(BatchEvent.START, start)
         self._publish(m0, None, Measurement.INPUT_NONE)
         if period is not None:
-            self.timer = self.create_timer(period, self.on_realtime_tick, clock=self.wall)
+            self._replace_timer(period, self.on_realtime_tick)
         else:
-            self.timer = self.create_timer(self.get_parameter('input_timeout_s').value,
-                                           self.on_input_timeout, clock=self.wall)
+            self._replace_timer(self.get_parameter('input_timeout_s').value,
+                                self.on_input_timeout)
 
     def _sim_seconds(self, k: int) -> float:
         # batches follow each other on one continuous sim clock
@@ -258,7 +276,9 @@ class PlantNode(ManagedNode):
 
     def _publish(self, m, u_applied, input_status: int) -> None:
         t = self._sim_seconds(m.k)
-        msg = self.auth.sign(measurement_to_msg(m, t, self.attempt, u_applied, input_status))
+        msg = measurement_to_msg(m, t, self.attempt, u_applied, input_status)
+        msg.phase = self.phase.state.value
+        msg = self.auth.sign(msg)
         self.published_at = time.perf_counter()
         self.pub_meas.publish(msg)
         # /clock after the measurement: the MPC's executor then takes the sample first
@@ -279,12 +299,19 @@ class PlantNode(ManagedNode):
 
     def _advance(self, u: np.ndarray, input_status: int) -> None:
         """Integrate over sample k with u held, publish sample k+1 with what was applied."""
-        if input_status != Measurement.INPUT_FRESH:
+        if input_status == Measurement.INPUT_OPERATOR_HOLD:
+            self.operator_held.append(self.k)
+        elif input_status != Measurement.INPUT_FRESH:
             self.held.append(self.k)
         self.u_last = u
         m = self.plant.step(u)
         self.k = m.k
         self.u_fresh = None
+        if self.k >= self.K:  # the batch's time is up: COMPLETING -> COMPLETE
+            self._phase_step(self.phase.complete)
+            self._phase_step(self.phase.done)
+        elif self.phase.state == State.RESTARTING:
+            self._rejoined()
         if self.timer is not None and self.lockstep:
             self.timer.reset()
         self._publish(m, u, input_status)
@@ -299,6 +326,8 @@ class PlantNode(ManagedNode):
                   'loop_latency_samples_ms': self.latencies_ms,
                   'missed_samples': missed, 'rejected_inputs': self.rejected_inputs,
                   'held_samples': self.held, 'late_inputs': self.late,
+                  'operator_held': self.operator_held,
+                  'phase_changes': self.phase.take_history(),
                   'dropped': self.drops.take(),
                   # the plant's own terms for the figures (never read by an estimator);
                   # the state and input trajectories are in the samples already
@@ -329,6 +358,9 @@ class PlantNode(ManagedNode):
                 self.drops.add('control_input', f'duplicate: sample {msg.sample} already '
                                'had its input')
             return
+        if self.held_by_operator:  # proposed before the MPC saw the hold
+            self.drops.add('control_input', f'held by the operator: sample {msg.sample}')
+            return
         u = np.array(msg.u, dtype=float)
         status = Measurement.INPUT_FRESH
         if u.shape != self.u_last.shape or not np.all(np.isfinite(u)):
@@ -343,7 +375,7 @@ class PlantNode(ManagedNode):
             self.u_fresh = (u, status)
 
     def on_input_timeout(self) -> None:
-        if not self.running:
+        if not self.running or self.held_by_operator:
             return
         u = self._safe_input()
         self.get_logger().warn(f'batch {self.batch} sample {self.k}: no input within '
@@ -354,7 +386,9 @@ class PlantNode(ManagedNode):
     def on_realtime_tick(self) -> None:
         if not self.running:
             return
-        if self.u_fresh is None:
+        if self.held_by_operator:
+            self._advance(self._safe_input(), Measurement.INPUT_OPERATOR_HOLD)
+        elif self.u_fresh is None:
             self._advance(self._safe_input(), Measurement.INPUT_HELD)
         else:
             self._advance(*self.u_fresh)
@@ -370,6 +404,7 @@ class PlantNode(ManagedNode):
         response.detail_json = json.dumps({'attempt': self.attempt,
                                            'rejected_inputs': self.rejected_inputs,
                                            'late_inputs': len(self.late),
+                                           'phase': self.phase.state.value,
                                            'dropped': self.drops.total(),
                                            'timing_mode': self.get_parameter('timing_mode').value})
         return response

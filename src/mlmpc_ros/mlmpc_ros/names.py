@@ -19,6 +19,7 @@ CLOCK = '/clock'  # rosgraph_msgs/msg/Clock, published by the plant (sim time)
 DIAGNOSTICS = '/diagnostics'  # diagnostic_msgs/msg/DiagnosticArray, every node's health
 
 START_BATCH = '/plant/start_batch'  # mlmpc_interfaces/srv/StartBatch
+PLANT_COMMAND = '/plant/command'  # mlmpc_interfaces/srv/PlantCommand, ISA-88 phase commands
 UPDATE_MODEL = '/mpc/update_model'  # mlmpc_interfaces/srv/UpdateModel
 GET_MODEL = '/learner/get_model'  # mlmpc_interfaces/srv/GetModel, for an MPC that (re)starts
 
@@ -35,7 +36,7 @@ def container_service(process: str) -> str:
 
 
 GRAPH = frozenset([MEASUREMENT, BATCH_EVENT, CONTROL_INPUT, MODEL, LEARNER_EVENT,
-                   SUPERVISOR_EVENT, MPC_EVENT, CLOCK, DIAGNOSTICS, START_BATCH,
+                   SUPERVISOR_EVENT, MPC_EVENT, CLOCK, DIAGNOSTICS, START_BATCH, PLANT_COMMAND,
                    UPDATE_MODEL, GET_MODEL] + [status_service(r) for r in ROLES])
 
 
