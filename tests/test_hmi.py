@@ -207,7 +207,7 @@ def test_screen_is_read_only_and_local(tmp_path):
     server = HmiServer(HmiState(cfg), BatchLogs(tmp_path, cfg), 0).start()
     try:
         base = f'http://127.0.0.1:{server.port}'
-        assert server.httpd.server_address[0] == '127.0.0.1'
+        assert server.sock.getsockname()[0] == '127.0.0.1'
         page = urllib.request.urlopen(base + '/').read().decode()
         assert '/static/plotly.min.js' in page and 'http' not in page.replace(
             'http-equiv', '')  # nothing from elsewhere

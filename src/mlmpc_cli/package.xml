@@ -13,6 +13,7 @@
   <exec_depend>mlmpc_ros</exec_depend>
   <exec_depend>mlmpc_bringup</exec_depend>
   <exec_depend>mlmpc_learner</exec_depend>
+  <exec_depend>mlmpc_hmi</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

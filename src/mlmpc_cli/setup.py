@@ -20,6 +20,8 @@ COMMANDS = {
     'mlmpc-profile-graph': 'profile_graph',
     'mlmpc-compare-methods': 'compare_methods',
     'mlmpc-compare-learning': 'compare_learning',
+    'mlmpc-command': 'command',
+    'mlmpc-users': 'users',
 }
 
 setup(

@@ -299,7 +299,7 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
                 hosted_by={i: p.name for p in procs if p.container for i in p.node_ids()})
             hmi = None if hmi_port is None else HmiChild.launch(  # the operator screen
                 children, units[0].config_file, units[0].out_dir, hmi_port, units[0].campaign,
-                notify, append=resume)
+                notify, append=resume, params=(node_params or {}).get('hmi'))
             while not all(f.done for f in followers.values()):
                 if stop:
                     raise Interrupted(stop[0])

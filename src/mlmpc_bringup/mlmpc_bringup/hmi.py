@@ -24,7 +24,9 @@ def url(port: int) -> str:
     return f'http://127.0.0.1:{int(port)}/'
 
 
-def hmi_argv(config_file: Path, out_dir: Path, port: int, campaign=None) -> list[str]:
+def hmi_argv(config_file: Path, out_dir: Path, port: int, campaign=None,
+             params: dict | None = None) -> list[str]:
+    """params: the screen's own parameters (e.g. users_file, from --hmi-users)."""
     argv = [executable(PACKAGE, EXECUTABLE), '--ros-args',
             '--params-file', str(Path(get_package_share_directory(PACKAGE)) / 'config'
                                  / 'hmi.yaml'),
@@ -32,7 +34,9 @@ def hmi_argv(config_file: Path, out_dir: Path, port: int, campaign=None) -> list
             '-p', f'port:={int(port)}']
     if campaign is not None:
         quoted = "'" + str(campaign.campaign_id).replace("'", "''") + "'"
-        argv += ['-p', f'campaign_id:={quoted}']
+        argv += ['-p', f'campaign_id:={quoted}', '-p', f'auth_key_file:={campaign.key_file}']
+    for name, value in (params or {}).items():
+        argv += ['-p', f'{name}:={value}']
     return argv
 
 
@@ -49,8 +53,9 @@ class HmiChild:
 
     @classmethod
     def launch(cls, children, config_file, out_dir, port, campaign, notify,
-               append: bool = False) -> 'HmiChild':
-        child = cls(children, hmi_argv(config_file, out_dir, port, campaign), port, notify)
+               append: bool = False, params: dict | None = None) -> 'HmiChild':
+        child = cls(children, hmi_argv(config_file, out_dir, port, campaign, params), port,
+                    notify)
         children.start(NAME, child.argv, append=append)
         notify(f'HMI: {url(port)}')
         return child

@@ -65,6 +65,8 @@ def through_graph(label: str, run):
 
 def parse_node_params(ap, args) -> dict:
     node_params = {'plant': {'timing_mode': args.timing}}
+    if getattr(args, 'hmi_users', None):  # the screen's login (mlmpc-users)
+        node_params['hmi'] = {'users_file': str(Path(args.hmi_users).resolve())}
     if args.rate_factor is not None:
         node_params['plant']['rate_factor'] = args.rate_factor
     for item in args.param:
@@ -190,6 +192,9 @@ def main(argv=None) -> int:
                          '(docs/OPERATIONS.md)')
     ap.add_argument('--hmi-port', type=int, default=8088, metavar='PORT',
                     help='port of the operator screen (default 8088)')
+    ap.add_argument('--hmi-users', metavar='FILE',
+                    help='users who may log in to the screen and command the unit (made by '
+                         'mlmpc-users; without it the screen only reads)')
     ap.add_argument('--deployment', metavar='FILE',
                     help='ROS mode: place the nodes on hosts (YAML, docs/DEPLOYMENT.md); on '
                          'this machine the hosts are network namespaces (needs root)')

@@ -86,6 +86,7 @@ class HmiState:
         self.files: list[int] = []  # finished batches with a log on disk
         self.restarting: dict[str, dict] = {}  # node -> NODE_RESTARTED detail, until it reports
         self.seq = 0  # bumped on every change
+        self.phase = 'IDLE'  # the unit's ISA-88 phase state, as the plant last reported it
 
     # --- messages ---------------------------------------------------------------------
     def on_measurement(self, batch: int, attempt: int, sample: int, y, u_applied,
@@ -160,6 +161,15 @@ class HmiState:
                                'seen': now}
             if str(self.restarting.get(role, {}).get('pid_new')) == str(pid):
                 del self.restarting[role]  # the replacement reports: it is up
+            self.seq += 1
+
+    def on_phase(self, change: dict) -> None:
+        """A PHASE event of the plant: the change (mlmpc_core.phase.Change.to_json)."""
+        with self.lock:
+            self.phase = str(change.get('after') or self.phase)
+            if change.get('command') not in (None, 'START', 'RESET'):
+                self._note(health.OK, f"{change['command']} by {change.get('who')}: "
+                           f"{change.get('before')} -> {self.phase}")
             self.seq += 1
 
     def set_files(self, batches) -> None:
@@ -271,6 +281,7 @@ class HmiState:
             finished = sorted(set(self.entries) | set(self.files))
             return {
                 'seq': self.seq,
+                'phase': self.phase,
                 'run': list(self.run) if self.run else None,
                 'trend': {k: list(v) for k, v in self.trend.items()},
                 'progress': {'batch': self.run[0] if self.run else 0,

@@ -1,6 +1,6 @@
 // The operator screen: polls /api/state and draws it with plotly.js (served from the
 // plotly Python package by the screen's own server; nothing comes from the internet).
-// Read-only: the page only sends GET requests.
+// A logged-in operator sends phase commands: POSTs that carry the session's CSRF token.
 'use strict';
 
 const PLOT_OPTS = {displaylogo: false, responsive: true};
@@ -190,14 +190,77 @@ async function poll() {
     changed('errnorm', s.error_norm, () => drawErrorNorm(s.error_norm));
     changed('model', s.model, () => drawModel(s.model));
     changed('finished', s.finished, () => drawFinished(s.finished));
+    changed('phase', s.phase, () => refreshSession());
   } catch (err) {
     setLink(false, 'screen server not answering');
   }
   setTimeout(poll, cfg.poll_ms);
 }
 
+// --- operator control: login, buttons that follow the phase, the audit trail ----------
+let session = {user: null, csrf: null, offered: []};
+
+function drawControl(phase) {
+  const badge = document.getElementById('phase');
+  badge.textContent = phase; badge.dataset.phase = phase;
+  const logged = Boolean(session.user);
+  document.getElementById('login').hidden = logged;
+  document.getElementById('session').hidden = !logged;
+  document.getElementById('session-user').textContent = logged ? `${session.user} (${session.role})` : '';
+  for (const b of document.querySelectorAll('#commands button')) {
+    b.disabled = !(session.offered || []).includes(b.dataset.command);
+  }
+}
+
+async function refreshSession() {
+  session = await (await fetch('/api/session', {cache: 'no-store'})).json();
+  drawControl(session.phase);
+  if (session.user) drawAudit();
+}
+
+async function drawAudit() {
+  const res = await fetch('/api/audit', {cache: 'no-store'});
+  if (!res.ok) return;
+  const body = document.querySelector('#audit tbody');
+  body.replaceChildren(...(await res.json()).entries.slice().reverse().map(e => {
+    const tr = el('tr');
+    for (const v of [new Date(e.time * 1000).toLocaleTimeString(), e.user, e.command,
+                     e.status, e.state_before, e.state_after, e.reason]) tr.append(el('td', {}, v ?? ''));
+    return tr;
+  }));
+}
+
+async function post(path, doc) {
+  return fetch(path, {method: 'POST', cache: 'no-store', body: JSON.stringify(doc || {}),
+                      headers: {'Content-Type': 'application/json', 'X-CSRF-Token': session.csrf || ''}});
+}
+
+document.getElementById('login').addEventListener('submit', async ev => {
+  ev.preventDefault();
+  const res = await post('/api/login', {user: document.getElementById('login-user').value,
+                                        password: document.getElementById('login-password').value});
+  document.getElementById('login-password').value = '';
+  document.getElementById('login-error').textContent = res.ok ? '' : (await res.json()).error;
+  await refreshSession();
+});
+document.getElementById('logout-button').addEventListener('click', async () => {
+  await post('/api/logout');
+  await refreshSession();
+});
+for (const b of document.querySelectorAll('#commands button')) {
+  b.addEventListener('click', async () => {
+    const res = await post('/api/command', {command: b.dataset.command});
+    const doc = await res.json();
+    document.getElementById('command-result').textContent = res.ok ?
+      `${b.dataset.command}: ${doc.audit.state_before} -> ${doc.audit.state_after}` : doc.error || doc.audit.reason;
+    if (doc.phase) { session.offered = doc.offered; drawControl(doc.phase); }
+    await refreshSession();
+  });
+}
+
 async function main() {
   cfg = await (await fetch('/api/config')).json();
+  await refreshSession();
   document.getElementById('what').textContent = `${cfg.plant} · method ${cfg.method} · ${cfg.batches} batches of ${cfg.K} samples`;
   poll();
 }
