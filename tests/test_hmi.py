@@ -229,3 +229,109 @@ def test_screen_is_read_only_and_local(tmp_path):
         assert err.value.code == 404
     finally:
         server.stop()
+
+
+def _js(browser, script):
+    return browser.execute_script(script)
+
+
+def _log_in(browser, user, password):
+    browser.execute_script(
+        'document.getElementById("login-user").value = arguments[0];'
+        'document.getElementById("login-password").value = arguments[1];'
+        'document.getElementById("login-button").click();', user, password)
+
+
+def _buttons(browser) -> dict:
+    return _js(browser, 'return Object.fromEntries([...document.querySelectorAll('
+                        '"#commands button")].map(b => [b.dataset.command, !b.disabled]));')
+
+
+def _phase(browser) -> str:
+    return _js(browser, 'return document.getElementById("phase").dataset.phase;')
+
+
+def test_operator_logs_in_holds_and_restarts(tmp_path, browser):
+    """An operator logs in, holds the batch, sees HELD within 1 s, restarts it, and the
+    campaign completes with the held samples marked; a viewer's buttons are disabled; a
+    POST without the CSRF token is refused; audit.jsonl holds every command, exactly."""
+    users = tmp_path / 'users.json'
+    for name, role in (('olga', 'operator'), ('vic', 'viewer')):
+        subprocess.run([sys.executable, '-m', 'mlmpc_cli.users', 'add', name, '--role', role,
+                        '--file', str(users), '--password-stdin'],
+                       input=f'{name}-secret-1\n', text=True, check=True, capture_output=True)
+    out, port = tmp_path / 'run', free_port()
+    log = tmp_path / 'launcher.txt'
+    argv = [sys.executable, RUN_CAMPAIGN, '--out', str(out), '--set', 'batches=2',
+            '--set', f'plant.batch_minutes={K * 0.2}', '--set', 'output.figures=false',
+            '--timing', 'realtime', '--rate-factor', '60', '--hmi', '--hmi-port', str(port),
+            '--hmi-users', str(users)]
+    with open(log, 'wb') as fh:
+        launcher = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT,
+                                    start_new_session=True)
+    url = f'http://127.0.0.1:{port}/'
+    try:
+        wait_until('page', 60, lambda: _answers(url), launcher, log)
+        browser.get(url)
+        _log_in(browser, 'olga', 'olga-secret-1')
+        wait_until('logged in', 10, lambda: 'olga' in _js(
+            browser, 'return document.getElementById("session-user").textContent;'),
+            launcher, log)
+        trend = ('const d = document.getElementById("trend");'
+                 'return [Number(d.dataset.batch), d.data ? d.data[0].x.length : 0];')
+        wait_until('batch 1 under way', 60, lambda: (lambda b, n: b == 1 and n >= 10)(
+            *_js(browser, trend)), launcher, log)
+        wait_until('HOLD offered', 5, lambda: _buttons(browser) == {
+            'HOLD': True, 'RESTART': False, 'STOP': True, 'ABORT': True}, launcher, log)
+        clicked = time.monotonic()
+        _js(browser, 'document.getElementById("cmd-HOLD").click();')
+        wait_until('HELD', 1.0, lambda: _phase(browser) == 'HELD', launcher, log)
+        assert time.monotonic() - clicked < 1.0
+        assert _buttons(browser) == {'HOLD': False, 'RESTART': True, 'STOP': True,
+                                     'ABORT': True}
+        # a forged POST: the session cookie goes along, the CSRF token does not
+        forged = browser.execute_async_script(
+            'const done = arguments[arguments.length - 1];'
+            'fetch("/api/command", {method: "POST", body: JSON.stringify({command: "ABORT"}),'
+            ' headers: {"Content-Type": "application/json"}}).then(r => done(r.status));')
+        assert forged == 403
+        time.sleep(2.0)
+        assert _phase(browser) == 'HELD'
+        _js(browser, 'document.getElementById("cmd-RESTART").click();')
+        wait_until('RESTARTING', 1.0, lambda: _phase(browser) in ('RESTARTING', 'RUNNING'),
+                   launcher, log)
+        wait_until('RUNNING again', 3.0, lambda: _phase(browser) == 'RUNNING', launcher, log)
+        # the viewer sees the screen, no enabled command
+        _js(browser, 'document.getElementById("logout-button").click();')
+        wait_until('logged out', 5, lambda: _js(
+            browser, 'return !document.getElementById("login").hidden;'), launcher, log)
+        _log_in(browser, 'vic', 'vic-secret-1')
+        wait_until('viewer in', 5, lambda: 'vic' in _js(
+            browser, 'return document.getElementById("session-user").textContent;'),
+            launcher, log)
+        assert not any(_buttons(browser).values())
+        trail = wait_until('the audit trail', 5, lambda: _js(
+            browser, 'return [...document.querySelectorAll("#audit tbody tr")].map('
+                     'r => r.children[2].textContent + " " + r.children[3].textContent);'),
+            launcher, log)
+        assert {'HOLD ACCEPTED', 'ABORT REFUSED', 'RESTART ACCEPTED'} <= set(trail)
+        deadline = time.monotonic() + 120
+        while launcher.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert launcher.returncode == 0, log.read_text()
+    finally:
+        stop_by_pid(launcher)
+    audit = [json.loads(line) for line in (out / 'audit.jsonl').read_text().splitlines()]
+    assert [(e['user'], e['command'], e['status'], e.get('state_before'),
+             e.get('state_after')) for e in audit] == [
+        ('olga', 'LOGIN', 'ACCEPTED', None, None),
+        ('olga', 'HOLD', 'ACCEPTED', 'RUNNING', 'HELD'),
+        ('olga', 'ABORT', 'REFUSED', 'HELD', 'HELD'),
+        ('olga', 'RESTART', 'ACCEPTED', 'HELD', 'RESTARTING'),
+        ('vic', 'LOGIN', 'ACCEPTED', None, None)]
+    assert audit[2]['reason'] == 'missing or wrong CSRF token'
+    entries = {e['batch']: e for e in load_campaign(out, False)['batches']}
+    [hold] = [f for f in entries[1]['faults'] if f['kind'] == 'operator_hold']
+    assert hold['count'] >= 2 and entries[1]['fallback_count'] == 0
+    commands = [(c['command'], c['who']) for c in entries[1]['phase_changes'] if c['command']]
+    assert commands == [('START', 'learner'), ('HOLD', 'olga'), ('RESTART', 'olga')]

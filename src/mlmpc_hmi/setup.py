@@ -18,7 +18,8 @@ setup(
     zip_safe=False,
     maintainer='ML-MPC team',
     maintainer_email='mlmpc@example.org',
-    description='Operator screen: a read-only web page on localhost fed by the graph topics.',
+    description='Operator screen: a web page fed by the graph topics; logged-in operators '
+                'send the unit ISA-88 phase commands through /plant/command.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

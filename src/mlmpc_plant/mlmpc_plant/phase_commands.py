@@ -92,14 +92,14 @@ class PhaseCommands:
             self._replace_timer(self.get_parameter('input_timeout_s').value,
                                 self.on_input_timeout)
 
-    def _cut(self, who: str) -> None:
+    def _cut(self, who: str, reason: str = '') -> None:
         """STOPPING / ABORTING: the plant holds its safe input and the run ends here."""
         stopping = self.phase.state == State.STOPPING
         self.u_last = self._safe_input()
         self._stop()
         self._phase_step(self.phase.done)
         verb = 'stopped' if stopping else 'aborted'
-        detail = {'reason': f'{verb} by {who} at sample {self.k}',
+        detail = {'reason': reason or f'{verb} by {who} at sample {self.k}',
                   'state': self.phase.state.value, 'safe_input': self.u_last.tolist(),
                   'operator_held': self.operator_held,
                   'phase_changes': self.phase.take_history()}

@@ -171,7 +171,7 @@ class PlantNode(PhaseCommands, ManagedNode):
             self._stop()
             return
         self._changed(self.phase.command(Command.ABORT, 'lifecycle', self.k, time.time()))
-        self._cut('the lifecycle (the plant was deactivated)')
+        self._cut('lifecycle', f'the plant was deactivated at sample {self.k}')
         self.get_logger().warn(f'batch {self.batch} attempt {self.attempt}: deactivated at '
                                f'sample {self.k}; holding {self.u_last.tolist()}')
 
