@@ -29,6 +29,12 @@ def test_each_kind_serialises_as_the_summary_entry_holds_it():
          {'kind': 'missing_end', 'reason': 'no END from the plant'}),
         (Fault.samples(FaultKind.HELD_SAMPLES, [3, 4]),
          {'kind': 'held_samples', 'count': 2, 'samples': [3, 4]}),
+        (Fault.aborted_attempt(1, 'stopped by olga at sample 9', 'batch_002_attempt1.mcap',
+                               {}, stopped=True),
+         {'kind': 'stopped_attempt', 'attempt': 1, 'reason': 'stopped by olga at sample 9',
+          'log': 'batch_002_attempt1.mcap', 'dropped': {}}),
+        (Fault.samples(FaultKind.OPERATOR_HOLD, [10, 11]),
+         {'kind': 'operator_hold', 'count': 2, 'samples': [10, 11]}),
         (Fault.samples(FaultKind.LATE_INPUTS, [7]),
          {'kind': 'late_inputs', 'count': 1, 'samples': [7]}),
         (Fault.samples(FaultKind.UNRECORDED_PROPOSALS, [38, 39]),
@@ -58,6 +64,7 @@ def test_run_faults_lists_what_was_heard_then_what_the_record_shows():
 
 @pytest.mark.parametrize('fault, hit', [
     (Fault.samples(FaultKind.HELD_SAMPLES, [1]), True),
+    (Fault.samples(FaultKind.OPERATOR_HOLD, [1]), True),
     (Fault.samples(FaultKind.LATE_INPUTS, [1]), True),
     (Fault.mpc_joined(0), True),
     (Fault.missing_end('no END from the plant'), True),
