@@ -90,7 +90,7 @@ def test_operator_hold_degrades_the_run_it_is_learned_from():
     assert [f.to_json() for f in faults] == [{'kind': 'operator_hold', 'count': 2,
                                               'samples': [5, 6]}]
     assert degraded(faults, 0.0)
-    stopped = Fault.aborted_attempt(1, 'STOP by alice', 'batch_001_attempt1.mcap', {},
+    stopped = Fault.aborted_attempt(1, 'STOP by alice', 'batch_001.attempt1.incomplete.mcap', {},
                                     stopped=True)
     assert stopped.kind == FaultKind.STOPPED_ATTEMPT and not degraded([stopped], 0.0)
 
