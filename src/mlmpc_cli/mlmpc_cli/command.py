@@ -27,6 +27,7 @@ def main(argv=None) -> int:
     from rclpy.node import Node
 
     from mlmpc_bringup.run_folder import load_campaign_identity
+    from mlmpc_core.answers import AnswerStatus
     from mlmpc_ros.auth import CampaignAuth
     from mlmpc_ros.plant_command import PlantCommander
 
@@ -55,7 +56,7 @@ def main(argv=None) -> int:
     if res is None:
         print('mlmpc-command: no answer from the plant', file=sys.stderr)
         return 1
-    print(json.dumps({'status': ['ACCEPTED', 'RETRY_LATER', 'REFUSED'][res.status],
+    print(json.dumps({'status': AnswerStatus(res.status).name,
                       'state_before': res.state_before, 'state': res.state,
                       'batch': res.batch, 'attempt': res.attempt, 'sample': res.sample,
                       'reason': res.reason}))

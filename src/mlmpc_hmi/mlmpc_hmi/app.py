@@ -35,7 +35,6 @@ STATIC_TYPES = {'.js': 'text/javascript; charset=utf-8', '.css': 'text/css; char
 COOKIE = 'mlmpc_session'
 # what an operator may send from the screen; START and RESET are the batch engine's
 OPERATOR_COMMANDS = (Command.HOLD, Command.RESTART, Command.STOP, Command.ABORT)
-STATUS = ('ACCEPTED', 'RETRY_LATER', 'REFUSED')
 
 
 def offered(phase: str, role: str) -> list[str]:

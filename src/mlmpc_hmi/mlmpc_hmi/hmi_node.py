@@ -37,6 +37,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from mlmpc_core.answers import AnswerStatus
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
 from mlmpc_ros import diagnostics, names, qos
 from mlmpc_ros.auth import AuthError, CampaignAuth
@@ -166,7 +167,7 @@ class HmiNode(Node):
         res = self.commander.send(command, user, wait)
         if res is None:
             return None
-        return {'status': ('ACCEPTED', 'RETRY_LATER', 'REFUSED')[res.status],
+        return {'status': AnswerStatus(res.status).name,
                 'state_before': res.state_before, 'state': res.state, 'reason': res.reason}
 
     def on_model(self, msg: ModelUpdate) -> None:

@@ -38,9 +38,9 @@ class PhaseCommands:
         if change is not None:
             self._event(BatchEvent.PHASE, json.dumps(change.to_json()))
 
-    def _phase_step(self, how, who: str = 'plant') -> None:
-        """how: the machine's done or complete."""
-        self._changed(how(who, self.k, time.time()))
+    def _phase_step(self, how) -> None:
+        """how: the machine's done or complete, which the plant itself reports."""
+        self._changed(how('plant', self.k, time.time()))
 
     def on_command(self, request, response):
         response.state_before = response.state = self.phase.state.value
@@ -69,12 +69,13 @@ class PhaseCommands:
         self._changed(out)
         self.get_logger().info(f'{out.command.value} by {who} at batch {self.batch} sample '
                                f'{self.k}: {out.before.value} -> {out.after.value}')
-        {Command.HOLD: self._hold, Command.STOP: self._cut, Command.ABORT: self._cut
-         }.get(cmd, lambda _who: None)(who)
+        act = {Command.HOLD: self._hold, Command.STOP: self._cut, Command.ABORT: self._cut}
+        if cmd in act:
+            act[cmd](who)
         response.state = self.phase.state.value
         return answer(response, ACCEPTED)
 
-    def _hold(self, who: str) -> None:
+    def _hold(self, _who: str) -> None:
         """HOLDING -> HELD: from this sample on the plant applies its safe input."""
         self._phase_step(self.phase.done)
         if self.lockstep:  # the plant paces the held samples itself
