@@ -3,12 +3,17 @@ operator's HOLD for 10 s then RESTART, a STOP and an ABORT mid-batch, each sent 
 /plant/command signed with the campaign key, as mlmpc-command sends them."""
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 import rclpy  # noqa: F401  (no skip: a suite without ROS must fail, not pass)
 
+from mlmpc_core.answers import AnswerStatus
 from mlmpc_core.config import load_config
 from mlmpc_core.plants import make_plant
 from mlmpc_interfaces.msg import Measurement
@@ -46,9 +51,20 @@ def _send(watcher, commander, command: str, timeout: float = 10.0):
     return res
 
 
+def _cli(out, command: str):
+    """The command as an operator sends it from a shell: mlmpc-command."""
+    done = subprocess.run([sys.executable, '-m', 'mlmpc_cli.command', '--out', str(out),
+                           '--who', 'tester', command], capture_output=True, text=True,
+                          timeout=60)
+    assert done.stdout, done.stderr
+    doc = json.loads(done.stdout)
+    assert done.returncode == (0 if doc['status'] == 'ACCEPTED' else 1), done.stderr
+    return SimpleNamespace(**{**doc, 'status': AnswerStatus[doc['status']]})
+
+
 def _commanded_run(watcher, out, commands):
     """A campaign into `out`; at batch 1 sample HIT_SAMPLE, each (command, seconds to wait
-    after it) in turn. Returns the run and the answers."""
+    after it[, 'cli': through mlmpc-command]) in turn. Returns the run and the answers."""
     run = Campaign(out, batches=B, params=PARAMS)
     answers = []
     try:
@@ -56,8 +72,9 @@ def _commanded_run(watcher, out, commands):
         commander = PlantCommander(watcher.node, CampaignAuth.from_files(
             cid, str(out / 'campaign.key')))
         watcher.at(cid, 1, HIT_SAMPLE, campaign=run)
-        for command, pause in commands:
-            answers.append(_send(watcher, commander, command))
+        for command, pause, *how in commands:
+            answers.append(_cli(out, command) if how == ['cli']
+                           else _send(watcher, commander, command))
             time.sleep(pause)
         code = run.wait(180)
     finally:
@@ -120,11 +137,18 @@ def test_hold_then_restart_completes_and_marks_the_held_samples(watcher, tmp_pat
 
 @pytest.mark.parametrize('command', ['STOP', 'ABORT'])
 def test_stop_and_abort_keep_the_record_and_never_learn_from_it(watcher, tmp_path, command):
+    """ABORT through the service while RUNNING; STOP with mlmpc-command while HELD (a
+    lockstep batch of 40 samples is over before a new process has found the plant)."""
     out = tmp_path / 'run'
-    _, answers = _commanded_run(watcher, out, [(command, 0.0)])
+    if command == 'STOP':
+        _, answers = _commanded_run(watcher, out, [('HOLD', 0.0), ('STOP', 0.0, 'cli')])
+        assert answers[0].state == 'HELD'
+    else:
+        _, answers = _commanded_run(watcher, out, [('ABORT', 0.0)])
     end = 'STOPPED' if command == 'STOP' else 'ABORTED'
-    assert (answers[0].status, answers[0].state_before, answers[0].state) == (
-        0, 'RUNNING', end), answers[0].reason
+    before = 'HELD' if command == 'STOP' else 'RUNNING'
+    assert (answers[-1].status, answers[-1].state_before, answers[-1].state) == (
+        0, before, end), answers[-1].reason
     entries = summary_entries(out)
     # the cut attempt is set aside, the batch ran again and is the one learned from
     assert [(e['batch'], e['attempt']) for e in entries] == [(1, 2), (2, 1)]
@@ -138,3 +162,8 @@ def test_stop_and_abort_keep_the_record_and_never_learn_from_it(watcher, tmp_pat
     assert 0 < len(meas) < K + 1  # truncated, kept
     # never learned from: batch 2 ran on the model learned from batch 1 attempt 2
     assert entries[0]['degraded'] is False
+
+
+def test_a_fleets_units_are_commanded_one_by_one():
+    assert names.in_unit(names.PLANT_COMMAND, 'unit_01') == '/unit_01/plant/command'
+    assert names.in_unit(names.PLANT_COMMAND, '') == '/plant/command'

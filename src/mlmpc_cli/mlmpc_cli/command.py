@@ -13,6 +13,7 @@ import json
 import sys
 import time
 
+SETTLE_S = 1.0  # after the services are seen, before the first request
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='mlmpc-command', description=__doc__.split('\n\n')[0])
@@ -20,7 +21,7 @@ def main(argv=None) -> int:
     ap.add_argument('--out', required=True, help='the campaign folder (campaign.json, key)')
     ap.add_argument('--unit', default='', help="a fleet's unit, e.g. unit_01")
     ap.add_argument('--who', default=getpass.getuser(), help='who sends it (the record)')
-    ap.add_argument('--timeout', type=float, default=5.0, help='seconds to wait for the plant')
+    ap.add_argument('--timeout', type=float, default=5.0, help='seconds to wait for the plant, and for each answer')
     args = ap.parse_args(argv)
 
     import rclpy
@@ -44,10 +45,13 @@ def main(argv=None) -> int:
         deadline = time.monotonic() + args.timeout
         while not commander.ready() and time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
+        # a request sent while discovery is still settling can lose its answer
+        settle = time.monotonic() + SETTLE_S
+        while time.monotonic() < settle:
+            rclpy.spin_once(node, timeout_sec=0.05)
 
         def wait(future):
-            rclpy.spin_until_future_complete(node, future,
-                                             timeout_sec=max(deadline - time.monotonic(), 0.1))
+            rclpy.spin_until_future_complete(node, future, timeout_sec=args.timeout)
             return future.result() if future.done() else None
         res = commander.send(args.command, args.who, wait)
     finally:
