@@ -6,12 +6,12 @@ unit's ISA-88 phase commands; they go to the plant through /plant/command, signe
 the campaign key (`auth_key_file`), never around it, and every one is audited to
 <out_dir>/audit.jsonl (app.py, access.py). Without one the screen only reads.
 
-Otherwise it only listens: /plant/measurement (the live trend), /learner/events (error_norm of each
-finished batch, kept models, aborted attempts, the campaign's end), /learner/model (the
-model in use), /campaign/events (the launcher's restarts) and /diagnostics (node health;
-a node silent for more than `stale_after_s` is shown down), and /plant/batch_event (the
-phase changes). Finished batches come from `out_dir`
-(batch_NNN.mcap and summary.json), so a screen started late, or restarted, shows them too.
+Otherwise it only listens: /plant/measurement (the live trend), /plant/batch_event (the
+phase changes), /learner/events (error_norm of each finished batch, kept models, aborted
+attempts, the campaign's end), /learner/model (the model in use), /campaign/events (the
+launcher's restarts) and /diagnostics (node health; a node silent for more than
+`stale_after_s` is shown down). Finished batches come from `out_dir` (batch_NNN.mcap and
+summary.json), so a screen started late, or restarted, shows them too.
 
 Run it with the campaign (`mlmpc-campaign --hmi`) or on its own against a running graph
 or a replay:
@@ -90,7 +90,7 @@ class HmiNode(Node):
                        'poll_ms': (lambda v: v >= 100, 'must be >= 100')})
         self.campaign = self.get_parameter('campaign_id').value
         self.unit = self.get_parameter('unit').value
-        param = lambda name: self.get_parameter(name).value  # noqa: E731
+        param = self._param
         try:
             auth = CampaignAuth.from_files(self.campaign, param('auth_key_file'))
         except AuthError as exc:
@@ -149,6 +149,9 @@ class HmiNode(Node):
     def on_supervisor_event(self, msg: BatchEvent) -> None:
         if self._ours(msg):
             self.state.on_supervisor_event(msg.event, msg.batch, _detail(msg))
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
 
     def on_plant_event(self, msg: BatchEvent) -> None:
         if self._ours(msg) and msg.event == BatchEvent.PHASE:
