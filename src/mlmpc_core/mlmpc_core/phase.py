@@ -54,7 +54,7 @@ COMMANDS: dict[State, dict[Command, State]] = {
     S.ABORTING: {},
     S.ABORTED: {C.RESET: S.IDLE},
 }
-# RUNNING -> COMPLETING is not a command: the batch reached its last sample (`complete()`)
+# COMPLETING is no command: a batch in progress reached its last sample (`complete()`)
 DONE: dict[State, State] = {
     S.HOLDING: S.HELD, S.RESTARTING: S.RUNNING, S.COMPLETING: S.COMPLETE,
     S.STOPPING: S.STOPPED, S.ABORTING: S.ABORTED,
@@ -65,10 +65,6 @@ ACTIVE = frozenset({S.RUNNING, S.HOLDING, S.HELD, S.RESTARTING, S.COMPLETING})
 OPERATOR_HOLD = frozenset({S.HOLDING, S.HELD, S.RESTARTING})
 # the end states of a run that is never learned from
 CUT = frozenset({S.STOPPED, S.ABORTED})
-
-
-def allowed(state: State) -> list[Command]:
-    return list(COMMANDS[state])
 
 
 @dataclass(frozen=True)
@@ -92,9 +88,6 @@ class Refusal:
     state: State
     command: str
     reason: str
-
-    def to_json(self) -> dict:
-        return {'state': self.state.value, 'command': self.command, 'reason': self.reason}
 
 
 def parse_command(text: str) -> Command | None:
