@@ -143,3 +143,28 @@ def test_other_address_needs_tls(tmp_path):
     cfg = load_config(None, ['batches=2'])
     with pytest.raises(ServerError, match='needs TLS'):
         HmiServer(HmiState(cfg), BatchLogs(tmp_path, cfg), 0, host='0.0.0.0')
+
+
+def test_tls_serves_beyond_loopback_with_a_secure_cookie(tmp_path, users_file):
+    import ssl
+    import subprocess
+    import urllib.request
+    cert, key = tmp_path / 'cert.pem', tmp_path / 'key.pem'
+    subprocess.run(['openssl', 'req', '-x509', '-newkey', 'rsa:2048', '-nodes', '-days', '1',
+                    '-subj', '/CN=localhost', '-keyout', str(key), '-out', str(cert)],
+                   check=True, capture_output=True)
+    cfg = load_config(None, ['batches=2'])
+    server = HmiServer(HmiState(cfg), BatchLogs(tmp_path, cfg), 0, host='0.0.0.0',
+                       users_file=users_file, tls=(str(cert), str(key))).start()
+    try:
+        ctx = ssl.create_default_context(cafile=str(cert))
+        ctx.check_hostname = False
+        base = f'https://127.0.0.1:{server.port}'
+        assert urllib.request.urlopen(base + '/healthz', context=ctx).read() == b'ok\n'
+        req = urllib.request.Request(base + '/api/login', method='POST', data=json.dumps(
+            {'user': 'olga', 'password': PASSWORDS['olga']}).encode(),
+            headers={'Content-Type': 'application/json'})
+        cookie = urllib.request.urlopen(req, context=ctx).headers['set-cookie']
+        assert 'Secure' in cookie and 'HttpOnly' in cookie
+    finally:
+        server.stop()
