@@ -31,7 +31,7 @@ from mlmpc_core.plants import io_sizes
 from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, Phase, Push, \
     Start
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
-from mlmpc_interfaces.srv import GetModel, GetStatus, PlantCommand, StartBatch, UpdateModel
+from mlmpc_interfaces.srv import GetModel, GetStatus, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
 from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup, \
@@ -43,6 +43,7 @@ from mlmpc_learner.recovery import attempts_recorded, batch_log_path, next_attem
 from mlmpc_learner.run_entry import run_extra
 from mlmpc_learner.run_filter import RunFilter
 from mlmpc_learner.run_models import RunModels
+from mlmpc_learner.run_start import RunStarter
 from mlmpc_learner.service_call import ServiceCall
 from mlmpc_learner.tick import TickTimer, steady_timer
 from mlmpc_learner.warm_start import batch1_candidate
@@ -86,8 +87,7 @@ class LiveLearnerNode(ManagedNode):
         self.pub_event = self.create_publisher(BatchEvent, names.LEARNER_EVENT,
                                                qos.EVENT)
         self.recorder = BatchRecorder(self, self._heard)
-        self.start_call = ServiceCall(self, StartBatch, names.START_BATCH)
-        self.reset_call = ServiceCall(self, PlantCommand, names.PLANT_COMMAND)
+        self.starter = RunStarter(self, self.auth, self._on_started)
         self.update_call = ServiceCall(self, UpdateModel, names.UPDATE_MODEL)
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
         self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
@@ -142,7 +142,8 @@ class LiveLearnerNode(ManagedNode):
         if not self.picked_up:  # deactivated since: from the folder again
             self._fresh_records()
             self._pick_up()
-            self.start_call.last = self.update_call.last = self.reset_call.last = None
+            self.update_call.last = None
+            self.starter.forget()
         self.recorder.release_held()
         self._arm_tick()
 
@@ -228,8 +229,7 @@ class LiveLearnerNode(ManagedNode):
         """Services up and the sample topics wired: plant -> (MPC, learner) and
         MPC -> (plant, learner). Volatile samples published before discovery is done
         would be lost, and a lockstep plant would wait for an input that never comes."""
-        return (self.start_call.ready() and self.update_call.ready()
-                and self.reset_call.ready()
+        return (self.starter.ready() and self.update_call.ready()
                 and self.count_publishers(names.MEASUREMENT) >= 1
                 and self.count_subscribers(names.MEASUREMENT) >= 2
                 and self.count_publishers(names.CONTROL_INPUT) >= 1
@@ -284,45 +284,21 @@ class LiveLearnerNode(ManagedNode):
         self._do(actions)
 
     def _start(self, a: Start) -> None:
-        """RESET the unit for the run (refused, and harmless, when it is IDLE already),
-        then START it."""
         run = (a.batch, a.attempt)
         self.run_started_wall = time.time()
         self.filter.follow(run)
         self.report = {}
         self.last_stamp = None
-        if not (self.start_call.ready() and self.reset_call.ready()):
-            self._do(self.sup.start_answer(RETRY_LATER, 'no answer: the plant service is not up',
-                                           time.monotonic()))
-            return
-        req = self.auth.sign(PlantCommand.Request(command='RESET', who='learner',
-                                                  batch=a.batch, attempt=a.attempt,
-                                                  sequence=time.time_ns()))
-        self.reset_call.call(req, lambda f: self._on_reset(run, f))
+        self.starter.start(run)  # RESET, then START (run_start.py)
 
-    def _on_reset(self, run, future) -> None:
+    def _on_started(self, run, status, reason: str, res) -> None:
         if self.sup.run != run or self.sup.phase != Phase.STARTING:
             return
-        res = future.result()
-        if status_of(res) == RETRY_LATER:
-            self._do(self.sup.start_answer(RETRY_LATER, '' if res is None else res.reason,
-                                           time.monotonic()))
-            return
-        req = self.auth.sign(StartBatch.Request(batch=run[0], attempt=run[1],
-                                                scenario_json=''))
-        self.start_call.call(req, lambda f: self._on_started(run, f))
-
-    def _on_started(self, run, future) -> None:
-        if self.sup.run != run or self.sup.phase != Phase.STARTING:
-            return
-        res = future.result()
-        status = status_of(res)
         if status == ACCEPTED and res.n_samples != self.K:
             self._do(self.sup.fail(f'plant runs {res.n_samples} samples per batch, config '
                                    f'says {self.K}', time.monotonic()))
             return
-        self._do(self.sup.start_answer(status, '' if res is None else res.reason,
-                                       time.monotonic()))
+        self._do(self.sup.start_answer(status, reason, time.monotonic()))
 
     def _abort(self, a: Abort) -> None:
         """Set the cut run's log aside as an incomplete attempt; the batch runs again."""
