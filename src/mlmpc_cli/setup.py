@@ -22,6 +22,8 @@ COMMANDS = {
     'mlmpc-profile-graph': 'profile_graph',
     'mlmpc-compare-learning': 'compare_learning',
     'mlmpc-benchmark-studies': 'benchmark_studies',
+    'mlmpc-command': 'command',
+    'mlmpc-users': 'users',
 }
 
 setup(
