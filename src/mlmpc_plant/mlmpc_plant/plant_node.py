@@ -33,6 +33,7 @@ from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 
 from mlmpc_core.plants import make_plant
+from mlmpc_core.safe_input import parse_safe_input, safe_input
 from mlmpc_core.sequence import Drops, start_rejection
 from mlmpc_core.summary import jsonable
 from mlmpc_core.trajectory_stats import median_p99
@@ -50,16 +51,6 @@ TIMING_MODES = ('lockstep', 'realtime')
 
 def latency_stats(latencies_ms: list[float]) -> dict:
     return {**median_p99(latencies_ms), 'count': len(latencies_ms)}
-
-
-def parse_safe_input(value: str, u_min: float, u_max: float):
-    """'hold' -> None; a number inside [u_min, u_max] -> float; else ValueError."""
-    if value == 'hold':
-        return None
-    u = float(value)
-    if not u_min <= u <= u_max:
-        raise ValueError(f'{u} outside the input bounds [{u_min:g}, {u_max:g}]')
-    return u
 
 
 def phase_delay(phase: float, period: float, now: float) -> float:
@@ -278,10 +269,7 @@ class PlantNode(ManagedNode):
 
     def _safe_input(self) -> np.ndarray:
         target = parse_safe_input(self.get_parameter('safe_input').value, *self.u_bounds)
-        if target is None:
-            return self.u_last
-        u = np.clip(target, self.u_last + self.du_bounds[0], self.u_last + self.du_bounds[1])
-        return np.clip(u, *self.u_bounds)
+        return safe_input(target, self.u_last, self.u_bounds, self.du_bounds)
 
     def _advance(self, u: np.ndarray, input_status: int) -> None:
         """Integrate over sample k with u held, publish sample k+1 with what was applied."""

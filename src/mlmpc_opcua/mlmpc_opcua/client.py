@@ -1,0 +1,71 @@
+"""The gateway's side of OPC UA (no ROS): connect as a site's client (certificate and
+user), find a unit's tags (by browse path, or a tag map), and say why a connection failed
+in one line with the OPC UA status code."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from asyncua import Client, ua
+from asyncua.crypto.security_policies import SecurityPolicyAes256Sha256RsaPss, \
+    SecurityPolicyBasic256Sha256
+
+from mlmpc_opcua.security import server_validator
+from mlmpc_opcua.tags import NAMESPACE_URI, TAGS, browse_path, load_map
+
+POLICY_CLASSES = {'Basic256Sha256': SecurityPolicyBasic256Sha256,
+                  'Aes256_Sha256_RsaPss': SecurityPolicyAes256Sha256RsaPss}
+
+
+@dataclass(frozen=True)
+class Credentials:
+    certificate: Path | None  # None: security None (the insecure loopback)
+    private_key: Path | None
+    trusted: Path | None  # the trust list the server's certificate is checked against
+    application_uri: str
+    user: str = ''
+    password_file: Path | None = None
+    policy: str = 'Basic256Sha256'
+
+
+def status_name(exc: BaseException) -> str:
+    """The OPC UA status code's name of a failure, or the exception's kind."""
+    code = getattr(exc, 'code', None)
+    if isinstance(code, int):
+        return ua.StatusCode(code).name
+    return type(exc).__name__
+
+
+def failure_line(endpoint: str, exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ''
+    return f'OPC UA {endpoint}: {status_name(exc)}' + (f' ({text})' if text else '')
+
+
+async def connect(endpoint: str, cred: Credentials, timeout: float = 4.0) -> Client:
+    client = Client(endpoint, timeout=timeout)
+    client.application_uri = cred.application_uri
+    if cred.certificate is not None:
+        await client.set_security(POLICY_CLASSES[cred.policy], str(cred.certificate),
+                                  str(cred.private_key))
+        if cred.trusted is not None:
+            validator = server_validator(cred.trusted)
+            await validator._trust_store.load()
+            client.certificate_validator = validator
+    if cred.user:
+        client.set_user(cred.user)
+        client.set_password(Path(cred.password_file).read_text().strip()
+                            if cred.password_file else '')
+    await client.connect()
+    return client
+
+
+async def resolve(client: Client, unit: int, map_file: Path | None) -> dict:
+    """tag -> Node of `unit`."""
+    if map_file is not None:
+        return {tag: client.get_node(nid) for tag, nid in load_map(map_file, unit).items()}
+    ns = await client.get_namespace_index(NAMESPACE_URI)
+    unit_node = await client.nodes.objects.get_child([f'{ns}:{n}' for n in browse_path(unit)])
+    nodes = {'Unit': unit_node}
+    for tag in TAGS:
+        nodes[tag] = await unit_node.get_child(f'{ns}:{tag}')
+    return nodes
