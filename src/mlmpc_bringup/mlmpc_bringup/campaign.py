@@ -40,7 +40,7 @@ from .hosts import HostsError
 from .layout import GraphProcess, layout
 from .lifecycle import LifecycleManager, TransitionFailed
 from .lifecycle_plan import UnitsInTurn
-from .nodes import GRAPH, executable
+from .nodes import GRAPH, executable, graph_node
 from .placement import Placement
 from .processes import ChildCrashed, Children  # noqa: F401  (ChildCrashed: for callers)
 from .respawn import GiveUp, RestartPolicy
@@ -374,7 +374,8 @@ def _process_argv(proc: GraphProcess, units: dict, params: dict, logs: Path) -> 
                              managed=True)
     if not proc.container:
         (unit_name,) = proc.units
-        return [executable(*GRAPH[proc.role]), '--ros-args', *ros_args(units[unit_name])]
+        unit = units[unit_name]
+        return [executable(*graph_node(proc.role, unit.cfg)), '--ros-args', *ros_args(unit)]
     spec = logs / f'{proc.name}.spec.json'
     write_json(spec, {'process': proc.name,
                       'nodes': [{'role': proc.role, 'unit': u, 'ros_args': ros_args(units[u])}

@@ -11,6 +11,15 @@ GRAPH = {
     'mpc': ('mlmpc_controller', 'mpc_node'),
     'learner': ('mlmpc_learner', 'learner_node'),
 }
+# the plant's place when the plant is behind OPC UA (plant.interface: opcua)
+GATEWAY = ('mlmpc_opcua', 'gateway_node')
+
+
+def graph_node(role: str, cfg) -> tuple[str, str]:
+    """(package, executable) of `role` for a campaign with settings cfg."""
+    if role == 'plant' and cfg.plant.interface == 'opcua':
+        return GATEWAY
+    return GRAPH[role]
 
 
 def executable(package: str, name: str) -> str:

@@ -8,13 +8,13 @@ from dataclasses import dataclass
 from ..case_study import CaseStudy, get_case
 from ..methods import METHODS
 from ..section import ConfigError, Section, check_value
-from .sections import (LearnerSettings, MpcSettings, NmpcSettings, OutputSettings,
-                       PlantSettings, ReferenceSettings)
+from .sections import (LearnerSettings, MpcSettings, NmpcSettings, OpcuaSettings,
+                       OutputSettings, PlantSettings, ReferenceSettings)
 
 # the generic sections, in the order a config file and summary.json hold them
 GENERIC_SECTIONS = {'plant': PlantSettings, 'reference': ReferenceSettings,
                     'mpc': MpcSettings, 'learner': LearnerSettings, 'nmpc': NmpcSettings,
-                    'output': OutputSettings}
+                    'output': OutputSettings, 'opcua': OpcuaSettings}
 TOP_LEVEL = {'batches': 10, 'seed': 0}
 
 
@@ -33,6 +33,7 @@ class Settings:
     learner: LearnerSettings
     nmpc: NmpcSettings
     output: OutputSettings
+    opcua: OpcuaSettings
     case: Section  # the case study's section, also reachable by its name
 
     def __getattr__(self, name: str):
@@ -97,6 +98,8 @@ class Settings:
             adaptive = ', '.join(m.name for m in METHODS.values() if m.adapts)
             raise ConfigError("config key 'mpc.online_adaptation' works with learner.method "
                               f'{adaptive}, got {method!r}')
+        if self.plant.interface == 'opcua':
+            self.opcua.check_usable()
         case.check(self)
 
     def to_dict(self) -> dict:

@@ -14,6 +14,9 @@ from ..section import (REQUIRED, ConfigError, Section, check_value, section, set
 @section
 class PlantSettings(Section):
     kind: str = 'reactor'  # the case study, by its registered name
+    # where the plant is: 'ros', the plant node; 'opcua', a plant server behind OPC UA
+    # reached through the gateway node (section opcua)
+    interface: Literal['ros', 'opcua'] = 'ros'
     dt: float = setting(REQUIRED, positive=True)  # min, the sample time
     batch_minutes: float = setting(REQUIRED, positive=True)
 
@@ -253,3 +256,27 @@ __all__ = ['PlantSettings', 'ReferenceSettings', 'OsqpSettings', 'AdaptationSett
            'MpcSettings', 'M1Settings', 'M1LsSettings', 'M2Settings', 'M3Settings',
            'IlmpcSettings', 'IlcSettings', 'LearnerSettings', 'NmpcSettings',
            'OutputSettings', 'check_value']
+
+
+@section
+class OpcuaSettings(Section):
+    """The plant server the gateway node connects to (plant.interface: opcua). File
+    paths only: the password is in its own file, never in a config."""
+    endpoint: str = 'opc.tcp://127.0.0.1:4840/mlmpc/'
+    unit: int = setting(1, positive=True)  # the server's unit (Site/Unit_NN) of this graph
+    security: Literal['SignAndEncrypt', 'None'] = 'SignAndEncrypt'  # None: insecure loopback
+    policy: Literal['Basic256Sha256', 'Aes256_Sha256_RsaPss'] = 'Basic256Sha256'
+    certificate: str | None = None  # the gateway's certificate (PEM), signed by the site CA
+    private_key: str | None = None
+    trusted: str | None = None  # folder of the trust list (the site CA)
+    application_uri: str = 'urn:mlmpc:client:gateway'  # as in its certificate
+    user: str = ''
+    password_file: str | None = None  # mode 0600
+    map: str | None = None  # tag map of a server with its own layout (mlmpc_opcua.tags)
+    connect_timeout_s: float = setting(4.0, positive=True)
+
+    def check_usable(self, path: str = 'opcua') -> None:
+        """What a gateway needs (checked where plant.interface is opcua)."""
+        if self.security == 'SignAndEncrypt' and not (self.certificate and self.private_key):
+            raise ConfigError(f"config key '{path}.certificate' and '{path}.private_key' "
+                              'are needed with security SignAndEncrypt')

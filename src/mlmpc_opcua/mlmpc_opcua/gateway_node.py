@@ -1,0 +1,232 @@
+"""The gateway node: the plant of the graph when the plant is behind OPC UA
+(plant.interface: opcua). To the MPC and the learner it is the plant node: the same name,
+topics, services, signed messages and events; the plant itself runs on the plant server.
+
+Each sample comes by data change (the unit's sample tags, joined by their shared
+SourceTimestamp, mlmpc_opcua.join) and goes out as the signed Measurement, then /clock;
+each ControlInput is written to MV_Request, naming its sample by that timestamp; the
+learner's StartBatch is the unit's StartBatch method. /diagnostics: the connection state,
+the round-trip time and the reconnect count."""
+from __future__ import annotations
+
+import json
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+
+from mlmpc_core import health
+from mlmpc_core.data import Measurement as CoreMeasurement
+from mlmpc_core.sequence import Drops
+from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
+from mlmpc_interfaces.srv import GetStatus, StartBatch
+from mlmpc_opcua.client import Credentials
+from mlmpc_opcua.link import Link
+from mlmpc_opcua.join import SampleJoin
+from mlmpc_ros import names, qos
+from mlmpc_ros.convert import measurement_to_msg, stamp
+from mlmpc_ros.managed import ManagedNode
+from mlmpc_ros.params import declare, read_auth, read_config
+from mlmpc_ros.spin import run_node
+
+INPUT_STATUS = {'none': Measurement.INPUT_NONE, 'fresh': Measurement.INPUT_FRESH,
+                'held': Measurement.INPUT_HELD, 'rejected': Measurement.INPUT_REJECTED}
+EVENTS = {'START': BatchEvent.START, 'END': BatchEvent.END, 'ABORTED': BatchEvent.ABORTED}
+START_TIMEOUT_S = 10.0
+
+
+def credentials(o) -> Credentials:
+    """The gateway's credentials from the opcua section."""
+    def path(p):
+        return Path(p) if p else None
+    secure = o.security == 'SignAndEncrypt'
+    return Credentials(path(o.certificate) if secure else None,
+                       path(o.private_key) if secure else None,
+                       path(o.trusted) if secure else None, o.application_uri, o.user,
+                       path(o.password_file), o.policy)
+
+
+class GatewayNode(ManagedNode):
+    def __init__(self, **node_options):
+        super().__init__('plant', 'plant', **node_options)
+        declare(self, 'min_measurement_subscribers', 2,
+                'a batch starts only once this many readers (MPC, learner) are matched on '
+                'the measurement topic, so sample 0 reaches them')
+        self.link = None
+        self.lock = threading.Lock()  # the join and the run, shared with the link's thread
+
+    def configure(self) -> None:
+        self.cfg = read_config(self)
+        self.auth = read_auth(self)
+        self.K = self.cfg.plant.n_samples
+        self.dt = float(self.cfg.plant.dt)
+        self.sample_seconds = self.dt * 60.0
+        self.batch = self.attempt = self.k = 0
+        self.running = False
+        self.drops = Drops()
+        self.refused_writes = 0
+        self.join = SampleJoin()
+        self.pub_meas = self.create_publisher(Measurement, names.MEASUREMENT, qos.SAMPLE)
+        self.pub_event = self.create_publisher(BatchEvent, names.BATCH_EVENT, qos.EVENT)
+        self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK_PUB)
+        self.create_subscription(ControlInput, names.CONTROL_INPUT, self.on_input, qos.SAMPLE)
+        self.create_service(StartBatch, names.START_BATCH, self.on_start_batch)
+        self.create_service(GetStatus, names.status_service('plant'), self.on_status)
+        o = self.cfg.opcua
+        self.link = Link(o.endpoint, credentials(o), o.unit, Path(o.map) if o.map else None,
+                         self.on_notification, o.connect_timeout_s)
+        self.link.start()  # a refusal (endpoint, certificate, password) fails configure
+        self.get_logger().info(f'plant behind OPC UA: {o.endpoint} unit {o.unit}')
+
+    def cleanup(self) -> None:
+        if self.link is not None:
+            self.link.stop()
+            self.link = None
+
+    def deactivate(self) -> None:
+        """The server keeps its plant safe (it holds its safe input while no request
+        comes); the graph hears the run is over."""
+        if self.running and not self.shutting_down:
+            self.running = False
+            self._event(BatchEvent.ABORTED, json.dumps(
+                {'reason': f'the plant gateway was deactivated at sample {self.k}'}))
+
+    def health_values(self) -> dict:
+        link = self.link
+        return {'batch': self.batch, 'attempt': self.attempt, 'sample': self.k,
+                'running': self.running, 'dropped': self.drops.total(),
+                'refused_writes': self.refused_writes,
+                'connection': 'connected' if link and link.connected else 'disconnected',
+                'round_trip_ms': round(link.rtt_ms, 3) if link else float('nan'),
+                'reconnects': link.reconnects if link else 0,
+                'last_error': link.last_error if link else ''}
+
+    def _alarm(self):
+        alarm = super()._alarm()
+        if alarm is None and self.link is not None and not self.link.connected:
+            return health.ERROR, f'plant server not connected: {self.link.last_error}'
+        return alarm
+
+    # --- from the server (the link's thread) ---------------------------------------------
+    def on_notification(self, tag: str, value, source_stamp) -> None:
+        with self.lock:
+            for kind, item in self.join.feed(tag, value, source_stamp):
+                if kind == 'sample':
+                    self._publish(item)
+                else:
+                    self._on_event(item)
+
+    def _sim_seconds(self, k: int) -> float:
+        return ((self.batch - 1) * self.K + k) * self.sample_seconds
+
+    def _publish(self, s: dict) -> None:
+        if (s['Batch'], s['Attempt']) != (self.batch, self.attempt):
+            return  # a run the graph did not start here (the server was started before)
+        self.k = int(s['SampleIndex'])
+        m = CoreMeasurement(batch=self.batch, k=self.k, t=self.k * self.dt,
+                            y=np.asarray(s['PV'], dtype=float),
+                            x=np.asarray(s['States'], dtype=float))
+        u = s['MV_Applied'] if self.k > 0 else None
+        msg = self.auth.sign(measurement_to_msg(m, self._sim_seconds(self.k), self.attempt, u,
+                                                INPUT_STATUS[s['InputStatus']]))
+        self.pub_meas.publish(msg)
+        self.pub_clock.publish(Clock(clock=msg.header.stamp))
+
+    def _on_event(self, ev: dict) -> None:
+        if (ev['batch'], ev['attempt']) != (self.batch, self.attempt):
+            return
+        kind = ev['event']
+        if kind != 'START':
+            self.running = False
+        if kind == 'END':
+            self.k = self.K
+            ev['detail'].setdefault('dropped', {})
+            for key, n in self.drops.take().items():
+                ev['detail']['dropped'][f'gateway {key}'] = n
+        self._event(EVENTS[kind], json.dumps(ev['detail']), ev.get('missed', 0))
+
+    def _event(self, kind: int, detail: str, missed: int = 0) -> None:
+        ev = BatchEvent(batch=self.batch, attempt=self.attempt, event=kind, n_samples=self.K,
+                        missed_samples=missed, detail_json=detail)
+        ev.header.stamp = stamp(self._sim_seconds(self.k))
+        self.pub_event.publish(self.auth.sign(ev))
+
+    # --- from the graph ------------------------------------------------------------------
+    def on_start_batch(self, request, response):
+        response.n_samples, response.dt = self.K, self.dt
+        if not self.active:
+            response.accepted, response.reason = False, \
+                f'waiting: the plant is {self.lifecycle_state}'
+            return response
+        reason = self.auth.rejection(request)
+        if reason:
+            self.drops.add('start_batch', reason)
+            response.accepted, response.reason = False, reason
+            return response
+        need = self.get_parameter('min_measurement_subscribers').value
+        have = self.pub_meas.get_subscription_count()
+        if have < need:
+            response.accepted = False
+            response.reason = f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}'
+            return response
+        if self.count_publishers(names.CONTROL_INPUT) < 1:
+            response.accepted = False
+            response.reason = f'waiting for a publisher on {names.CONTROL_INPUT}'
+            return response
+        with self.lock:  # the START and sample 0 that follow belong to this run
+            previous = (self.batch, self.attempt, self.running)
+            self.batch, self.attempt, self.k = int(request.batch), int(request.attempt), 0
+            self.running = True
+        try:
+            accepted, reason, n, dt = self.link.start_batch(
+                self.batch, self.attempt, request.scenario_json, START_TIMEOUT_S)
+        except Exception as exc:  # noqa: BLE001  (the server went away meanwhile)
+            accepted, reason = False, f'waiting: the plant server did not answer ({exc!r})'
+        if not accepted:
+            with self.lock:
+                self.batch, self.attempt, self.running = previous
+        response.accepted, response.reason = bool(accepted), str(reason)
+        return response
+
+    def on_input(self, msg: ControlInput) -> None:
+        if not self.active:
+            return
+        reason = self.auth.rejection(msg)
+        with self.lock:
+            if not reason and (not self.running or (msg.batch, msg.attempt)
+                               != (self.batch, self.attempt)):
+                reason = f'not the running batch: batch {msg.batch} attempt {msg.attempt}'
+            sample_stamp = None if reason else self.join.stamp_of(msg.batch, msg.attempt,
+                                                                  msg.sample)
+        if not reason and sample_stamp is None:
+            reason = f'from the future: sample {msg.sample}, the plant is at {self.k}'
+        if reason:
+            self.drops.add('control_input', reason)
+            return
+        self.link.write_request(sample_stamp, list(msg.u), self._written)
+
+    def _written(self, status: str, rtt_ms: float) -> None:
+        if status != 'Good':
+            self.refused_writes += 1
+            self.drops.add('mv_request', status)
+
+    def on_status(self, request, response):
+        response.node = self.get_fully_qualified_name()
+        response.state = ('running' if self.running else 'idle') if self.active \
+            else self.lifecycle_state
+        response.batch, response.sample = self.batch, self.k
+        response.missed_samples = 0  # the server counts them (the END event)
+        response.rejected_measurements = 0
+        response.detail_json = json.dumps({'attempt': self.attempt, **{
+            k: v for k, v in self.health_values().items() if k not in ('batch', 'sample')}})
+        return response
+
+
+def main(args=None):
+    return run_node(GatewayNode, args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""The gateway's OPC UA session (no ROS): connect, subscribe to a unit's sample tags by
+data change, write MV_Request, call StartBatch, and reconnect by itself when the server
+is gone. Runs on an asyncio loop of its own thread; `on_notification(tag, value, stamp)`
+is called there, in arrival order."""
+from __future__ import annotations
+
+import asyncio
+import logging
+import threading
+import time
+from pathlib import Path
+
+from asyncua import ua
+
+from mlmpc_opcua.client import Credentials, connect, failure_line, resolve, status_name
+from mlmpc_opcua.tags import SAMPLE_TAGS
+
+log = logging.getLogger('mlmpc_opcua.link')
+WATCH_S = 0.5  # how often the session is checked (a read of the server's state)
+PUBLISH_MS = 5  # the subscription's publishing interval
+
+
+class Link:
+    def __init__(self, endpoint: str, cred: Credentials, unit: int, map_file: Path | None,
+                 on_notification, timeout_s: float):
+        self.endpoint, self.cred, self.unit, self.map_file = endpoint, cred, unit, map_file
+        self.on_notification, self.timeout_s = on_notification, timeout_s
+        self.loop = asyncio.new_event_loop()
+        self.thread = threading.Thread(target=self.loop.run_forever, daemon=True,
+                                       name='opcua-link')
+        self.client = None
+        self.tags: dict = {}
+        self.tag_of: dict = {}
+        self.connected = False
+        self.reconnects = 0
+        self.rtt_ms = float('nan')  # the last check's round trip
+        self.last_error = ''
+        self._watch = None
+
+    # --- called from other threads -----------------------------------------------------
+    def start(self) -> None:
+        """Connect once (raises a RuntimeError with the one-line reason), then keep the
+        session up from the loop's thread."""
+        self.thread.start()
+        try:
+            self._run(self._connect(), self.timeout_s + 2.0)
+        except Exception as exc:  # noqa: BLE001  (its status code is the message)
+            self.stop()
+            raise RuntimeError(failure_line(self.endpoint, exc)) from None
+        self._watch = asyncio.run_coroutine_threadsafe(self._keep_up(), self.loop)
+
+    def stop(self) -> None:
+        if self._watch is not None:
+            self._watch.cancel()
+        if self.thread.is_alive():
+            try:
+                self._run(self._disconnect(), 2.0)
+            except Exception:  # noqa: BLE001  (the server may be gone)
+                pass
+            self.loop.call_soon_threadsafe(self.loop.stop)
+            self.thread.join(timeout=2.0)
+
+    def _run(self, coro, timeout: float):
+        return asyncio.run_coroutine_threadsafe(coro, self.loop).result(timeout)
+
+    def write_request(self, stamp, u, done) -> None:
+        """Write MV_Request for the sample of `stamp`; done(status code name, rtt_ms)."""
+        asyncio.run_coroutine_threadsafe(self._write(stamp, u, done), self.loop)
+
+    def start_batch(self, batch: int, attempt: int, scenario_json: str, timeout: float):
+        """(accepted, reason, n_samples, dt) from the server's StartBatch."""
+        return self._run(self._start(batch, attempt, scenario_json), timeout)
+
+    # --- on the loop ---------------------------------------------------------------------
+    async def _connect(self) -> None:
+        self.client = await connect(self.endpoint, self.cred, self.timeout_s)
+        try:
+            self.tags = await resolve(self.client, self.unit, self.map_file)
+            self.tag_of = {node.nodeid: tag for tag, node in self.tags.items()}
+            sub = await self.client.create_subscription(PUBLISH_MS, self)
+            # every write makes a notification: the timestamp changes even where the
+            # value does not (a held input)
+            flt = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
+            nodes = [self.tags[t] for t in (*SAMPLE_TAGS, 'BatchEvent')]
+            # (the public subscribe_data_change takes no filter)
+            await sub._subscribe(nodes, ua.AttributeIds.Value, flt, queuesize=64)
+        except BaseException:
+            await self._disconnect()
+            raise
+        self.connected = True
+
+    def datachange_notification(self, node, value, data) -> None:
+        tag = self.tag_of.get(node.nodeid)
+        if tag is not None:
+            self.on_notification(tag, value, data.monitored_item.Value.SourceTimestamp)
+
+    def status_change_notification(self, status) -> None:
+        log.warning('subscription status: %s', status)
+
+    async def _disconnect(self) -> None:
+        self.connected = False
+        if self.client is not None:
+            try:
+                await asyncio.wait_for(self.client.disconnect(), 2.0)
+            except Exception:  # noqa: BLE001
+                pass
+            self.client = None
+
+    async def _keep_up(self) -> None:
+        state = ua.NodeId(ua.ObjectIds.Server_ServerStatus_State)
+        while True:
+            await asyncio.sleep(WATCH_S)
+            try:
+                t0 = time.perf_counter()
+                await asyncio.wait_for(self.client.get_node(state).read_value(), 1.0)
+                self.rtt_ms = (time.perf_counter() - t0) * 1e3
+                continue
+            except Exception as exc:  # noqa: BLE001
+                self.last_error = failure_line(self.endpoint, exc)
+                log.warning('lost the plant server: %s', self.last_error)
+            await self._disconnect()
+            while not self.connected:
+                try:
+                    await self._connect()
+                    self.reconnects += 1
+                    log.warning('reconnected to %s', self.endpoint)
+                except Exception as exc:  # noqa: BLE001
+                    self.last_error = failure_line(self.endpoint, exc)
+                    await asyncio.sleep(WATCH_S)
+
+    async def _write(self, stamp, u, done) -> None:
+        if not self.connected:
+            done('BadNotConnected', float('nan'))
+            return
+        dv = ua.DataValue(ua.Variant([float(v) for v in u], ua.VariantType.Double),
+                          SourceTimestamp=stamp)
+        t0 = time.perf_counter()
+        try:
+            await self.tags['MV_Request'].write_value(dv)
+            done('Good', (time.perf_counter() - t0) * 1e3)
+        except Exception as exc:  # noqa: BLE001
+            done(status_name(exc), float('nan'))
+
+    async def _start(self, batch, attempt, scenario_json):
+        if not self.connected:
+            return False, 'waiting: the plant server is not connected', 0, 0.0
+        return await self.tags['Unit'].call_method(
+            self.tags['StartBatch'], ua.Variant(batch, ua.VariantType.UInt32),
+            ua.Variant(attempt, ua.VariantType.UInt32),
+            ua.Variant(scenario_json, ua.VariantType.String))
