@@ -12,6 +12,7 @@ import argparse
 import datetime as dt
 import ipaddress
 import os
+import socket
 import sys
 from pathlib import Path
 
@@ -115,12 +116,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='mlmpc-opcua-certs', description=__doc__.split('\n')[0])
     ap.add_argument('--out', required=True, help='folder of the site certificates')
     ap.add_argument('--server-host', action='append', default=[],
-                    help="the server's host name or address (repeat; default localhost and "
-                         '127.0.0.1)')
+                    help="the server's host name or address (repeat; default localhost, "
+                         '127.0.0.1 and this host)')
     ap.add_argument('--client', action='append', default=[],
                     help='a client to make a certificate for (repeat), e.g. gateway')
     args = ap.parse_args(argv)
-    make_site(Path(args.out), args.server_host or ['localhost', '127.0.0.1'],
+    make_site(Path(args.out), args.server_host or ['localhost', '127.0.0.1',
+                                                   socket.gethostname()],
               args.client or ['gateway'])
     print(f'{args.out}: CA, server and {len(args.client or ["gateway"])} client certificate(s)')
     return 0

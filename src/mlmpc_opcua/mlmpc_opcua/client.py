@@ -3,6 +3,7 @@ user), find a unit's tags (by browse path, or a tag map), and say why a connecti
 in one line with the OPC UA status code."""
 from __future__ import annotations
 
+import asyncio
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,10 +30,17 @@ class Credentials:
 
 
 def status_name(exc: BaseException) -> str:
-    """The OPC UA status code's name of a failure, or the exception's kind."""
+    """The OPC UA status code's name of a failure (the client's own failures by the code
+    that names them), else the exception's kind."""
     code = getattr(exc, 'code', None)
     if isinstance(code, int):
         return ua.StatusCode(code).name
+    if 'No matching endpoints' in str(exc):  # the server offers no such security
+        return 'BadSecurityPolicyRejected'
+    if isinstance(exc, (TimeoutError, asyncio.TimeoutError)):
+        return 'BadTimeout'
+    if isinstance(exc, OSError):
+        return 'BadCommunicationError'
     return type(exc).__name__
 
 

@@ -1,0 +1,269 @@
+"""The plant behind OPC UA (mlmpc_opcua): the deciding rules without ROS; a real plant
+server process (127.0.0.1, a free port, ended by its PID) refusing what a site refuses,
+with the status code; and the graph through the gateway giving the ROS plant's numbers,
+also with a server of another layout driven only through a tag map."""
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from mlmpc_core.campaign import run_offline
+from mlmpc_core.config import load_config
+from mlmpc_core.summary import load_campaign
+from mlmpc_opcua.client import Credentials, connect, failure_line, resolve
+from mlmpc_opcua.join import SampleJoin
+from mlmpc_opcua.roles import may_write
+from mlmpc_opcua.stepping import INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, Refused, \
+    UnitStepper
+from mlmpc_opcua.users import add_user, check_password, read_users
+from support.opcua_site import PlantServer, build_site, gateway_settings
+
+ROOT = Path(__file__).resolve().parent.parent
+RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
+OTHER_LAYOUT = ROOT / 'tests' / 'support' / 'other_layout_server.py'
+CONFIG = ROOT / 'config' / 'reactor_m1.yaml'
+SHORT = ['batches=2', 'plant.batch_minutes=8.0', 'output.figures=false']
+SERVER_SHORT = ['--set', 'plant.batch_minutes=8.0']
+
+
+def short_cfg():
+    return load_config(CONFIG, SHORT)
+
+
+# --- the rules, without ROS or a server ---------------------------------------------------
+def test_stepper_takes_the_current_sample_and_refuses_a_passed_one():
+    st = UnitStepper(short_cfg())
+    first, detail = st.start(1, 1, {})
+    assert first.k == 0 and 'theta' in detail
+    assert st.request(0, [20.0]) == INPUT_FRESH
+    s1 = st.advance()
+    assert (s1.k, s1.input_status, list(s1.u_applied)) == (1, INPUT_FRESH, [20.0])
+    with pytest.raises(Refused) as passed:
+        st.request(0, [21.0])
+    assert passed.value.code == 'BadInvalidTimestamp' and st.passed_requests == 1
+    with pytest.raises(Refused):
+        st.request(5, [21.0])  # from the future
+    with pytest.raises(Refused) as running:
+        st.start(2, 1, {})
+    assert 'still running' in str(running.value)
+
+
+def test_stepper_holds_the_safe_input_and_rejects_a_malformed_one():
+    st = UnitStepper(short_cfg())
+    st.start(1, 1, {})
+    held = st.advance()  # no input came
+    assert held.input_status == INPUT_HELD and st.missed == 1
+    assert st.request(1, [float('nan')]) == INPUT_REJECTED
+    rejected = st.advance()
+    assert rejected.input_status == INPUT_REJECTED and st.rejected_inputs == 1
+    assert list(rejected.u_applied) == list(held.u_applied)  # 'hold'
+    # a late input for the held sample is refused and counted late, as the plant node does
+    with pytest.raises(Refused):
+        st.request(0, [20.0])
+    assert st.late == [0]
+
+
+def test_join_gives_whole_samples_in_order_with_the_events_around_them():
+    """Notifications of one sample come in any order across tags; sample 0 waits for its
+    START, END follows sample K; a value the server began with never blocks a sample."""
+    join, out = SampleJoin(), []
+    out += join.feed('PV', [0.0], 'boot')  # the initial value: no companions
+    start = json.dumps({'event': 'START', 'batch': 1, 'attempt': 1, 'detail': {}})
+    end = json.dumps({'event': 'END', 'batch': 1, 'attempt': 1, 'detail': {}})
+    values = {'States': [1.0, 2.0], 'MV_Applied': [], 'InputStatus': 'none', 'Batch': 1,
+              'Attempt': 1}
+    for k, stamp in enumerate(('t0', 't1')):
+        feed = [('PV', [float(k)], stamp), ('SampleIndex', k, stamp)] + \
+            [(tag, v, stamp) for tag, v in values.items()]
+        if k == 1:
+            feed.append(('BatchEvent', end, stamp))
+        random.Random(k).shuffle(feed)
+        if k == 0:
+            feed.append(('BatchEvent', start, 't0'))  # the START comes last of all
+        for item in feed:
+            out += join.feed(*item)
+    kinds = [(kind, item.get('event') or item.get('SampleIndex')) for kind, item in out]
+    assert kinds == [('event', 'START'), ('sample', 0), ('sample', 1), ('event', 'END')]
+    assert join.stamp_of(1, 1, 1) == 't1' and join.stamp_of(1, 2, 1) is None
+
+
+def test_users_are_hashed_in_a_0600_file_with_a_role_each(tmp_path):
+    path = tmp_path / 'users'
+    add_user(path, 'ctl', 'controller', 's3cret')
+    assert os.stat(path).st_mode & 0o777 == 0o600
+    assert 's3cret' not in path.read_text()
+    users = read_users(path)
+    assert check_password(users, 'ctl', 's3cret') == 'controller'
+    assert check_password(users, 'ctl', 'wrong') is None
+    assert check_password(users, None, None) is None  # anonymous
+    path.chmod(0o644)
+    with pytest.raises(PermissionError):
+        read_users(path)
+    assert may_write('controller', 'MV_Request') and not may_write('viewer', 'MV_Request')
+    assert may_write('operator', 'StartBatch') and not may_write('operator', 'MV_Request')
+
+
+# --- a real server ----------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def site(tmp_path_factory):
+    folder = build_site(tmp_path_factory.mktemp('opcua_site'))
+    other = tmp_path_factory.mktemp('other_ca')
+    subprocess.run([sys.executable, '-m', 'mlmpc_opcua.certs', '--out', str(other),
+                    '--client', 'gateway'], check=True, capture_output=True)
+    return folder, other
+
+
+def _cred(site, user='ctl', password='ctl.pw', client='gateway', certs=None, secure=True):
+    certs = certs or site / 'certs'
+    return Credentials(certs / 'clients' / f'{client}.pem' if secure else None,
+                       certs / 'clients' / f'{client}.key.pem' if secure else None,
+                       site / 'certs' / 'trusted', f'urn:mlmpc:client:{client}', user,
+                       site / password)
+
+
+async def _refusal(endpoint, cred, write=False):
+    try:
+        client = await connect(endpoint, cred)
+    except Exception as exc:  # noqa: BLE001
+        return failure_line(endpoint, exc)
+    try:
+        tags = await resolve(client, 1, None)
+        await tags['PV'].read_value()  # reading is every role's
+        if write:
+            from asyncua import ua
+            await tags['MV_Request'].write_value(ua.DataValue(ua.Variant(
+                [20.0], ua.VariantType.Double)))
+        return 'accepted'
+    except Exception as exc:  # noqa: BLE001
+        return failure_line(endpoint, exc)
+    finally:
+        await client.disconnect()
+
+
+def test_the_server_refuses_what_a_site_refuses_with_the_status_code(site):
+    folder, other = site
+    with PlantServer(folder, CONFIG, *SERVER_SHORT) as server:
+        e = server.endpoint
+        cases = {
+            'no certificate': (_cred(folder, secure=False), False,
+                               'BadSecurityPolicyRejected'),
+            'untrusted certificate': (_cred(folder, certs=other), False,
+                                      'BadCertificateUntrusted'),
+            'anonymous': (_cred(folder, user=''), False, 'BadIdentityTokenRejected'),
+            'wrong password': (_cred(folder, password='wrong.pw'), False,
+                               'BadUserAccessDenied'),
+            'viewer writes MV_Request': (_cred(folder, 'view', 'view.pw', 'viewer'), True,
+                                         'BadUserAccessDenied'),
+        }
+        for name, (cred, write, code) in cases.items():
+            line = asyncio.run(_refusal(e, cred, write))
+            assert code in line and '\n' not in line, (name, line)
+        assert asyncio.run(_refusal(e, _cred(folder, 'view', 'view.pw', 'viewer'))) \
+            == 'accepted'  # the viewer may read
+
+
+async def _passed_and_history(endpoint, cred):
+    from asyncua import ua
+    client = await connect(endpoint, cred)
+    try:
+        tags = await resolve(client, 1, None)
+        ok = await tags['Unit'].call_method(tags['StartBatch'], ua.Variant(1, ua.VariantType.UInt32),
+                                            ua.Variant(1, ua.VariantType.UInt32), '')
+        assert ok[0], ok
+        stamps = []
+        for _ in range(3):
+            dv = await tags['PV'].read_data_value()
+            stamps.append(dv.SourceTimestamp)
+            await tags['MV_Request'].write_value(ua.DataValue(
+                ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=dv.SourceTimestamp))
+            for _ in range(100):  # the next sample
+                if (await tags['PV'].read_data_value()).SourceTimestamp != dv.SourceTimestamp:
+                    break
+                await asyncio.sleep(0.01)
+        try:
+            await tags['MV_Request'].write_value(ua.DataValue(
+                ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=stamps[0]))
+            refused = 'accepted'
+        except Exception as exc:  # noqa: BLE001
+            refused = failure_line(endpoint, exc)
+        history = await tags['PV'].read_raw_history()
+        units = await tags['PV'].get_child('0:EngineeringUnits')
+        return (refused, await tags['RefusedRequests'].read_value(), history,
+                await units.read_value(), await tags['InputStatus'].read_value())
+    finally:
+        await client.disconnect()
+
+
+def test_a_write_for_a_passed_sample_is_refused_and_counted_and_pv_has_history(site):
+    folder, _ = site
+    with PlantServer(folder, CONFIG, *SERVER_SHORT) as server:
+        refused, count, history, eu, status = asyncio.run(
+            _passed_and_history(server.endpoint, _cred(folder)))
+    assert 'BadInvalidTimestamp' in refused and count == 1
+    assert status == 'fresh'
+    stamped = [h for h in history if h.Value.Value]
+    assert len(stamped) >= 4  # samples 0..3 of the running batch, by SourceTimestamp
+    assert eu.DisplayName.Text == '°C'
+
+
+# --- the graph through the gateway ----------------------------------------------------------
+def run_campaign(out: Path, *sets: str, timeout=240) -> subprocess.CompletedProcess:
+    argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out)]
+    for s in (*SHORT, *sets):
+        argv += ['--set', s]
+    return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+
+
+def error_norms(out: Path) -> list[float]:
+    return [b['error_norm'] for b in load_campaign(out, trajectories=False)['batches']]
+
+
+def test_lockstep_through_opcua_equals_the_ros_plant_and_offline(site, tmp_path):
+    folder, _ = site
+    ros = run_campaign(tmp_path / 'ros')
+    assert ros.returncode == 0, ros.stdout + ros.stderr
+    with PlantServer(folder, CONFIG, *SERVER_SHORT) as server:
+        ua_run = run_campaign(tmp_path / 'opcua', *gateway_settings(folder, server.endpoint))
+    assert ua_run.returncode == 0, ua_run.stdout + ua_run.stderr
+    offline = [b['error_norm'] for b in
+               run_offline(load_config(tmp_path / 'ros' / 'config.yaml'), tmp_path / 'off')]
+    through_ros, through_opcua = error_norms(tmp_path / 'ros'), error_norms(tmp_path / 'opcua')
+    assert len(through_opcua) == len(through_ros) == 2
+    for a, b, c in zip(through_ros, through_opcua, offline):
+        assert math.isclose(a, b, rel_tol=1e-9) and math.isclose(b, c, rel_tol=1e-9), (a, b, c)
+    batches = load_campaign(tmp_path / 'opcua', trajectories=False)['batches']
+    assert all(b['missed_samples'] == 0 and not b['faults'] for b in batches)
+
+
+def test_a_server_of_another_layout_through_a_tag_map(site, tmp_path):
+    folder, _ = site
+    map_file = tmp_path / 'site_map.yaml'
+    sys.path.insert(0, str(OTHER_LAYOUT.parent))
+    from other_layout_server import tag_map
+    map_file.write_text(yaml.safe_dump(tag_map(ns_index=2)))
+    with PlantServer(folder, CONFIG, *SERVER_SHORT, program=OTHER_LAYOUT) as server:
+        proc = run_campaign(tmp_path / 'mapped', *gateway_settings(folder, server.endpoint),
+                            f'opcua.map={map_file}')
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    offline = run_offline(load_config(tmp_path / 'mapped' / 'config.yaml'), tmp_path / 'off')
+    for a, b in zip(error_norms(tmp_path / 'mapped'), [b['error_norm'] for b in offline]):
+        assert math.isclose(a, b, rel_tol=1e-9)
+
+
+def test_a_wrong_password_stops_the_campaign_with_the_status_code(site, tmp_path):
+    folder, _ = site
+    with PlantServer(folder, CONFIG, *SERVER_SHORT) as server:
+        proc = run_campaign(tmp_path / 'bad', *gateway_settings(
+            folder, server.endpoint, password='wrong.pw'), timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert 'BadUserAccessDenied' in proc.stdout + proc.stderr
