@@ -278,6 +278,12 @@ def main(argv=None) -> int:
         if graph_missing():
             return 2
         node_params = parse_node_params(ap, args)
+        if cfg.plant.interface == 'opcua':  # a plant server that refuses us: nothing written
+            from mlmpc_opcua.client import refusal
+            reason = refusal(cfg.opcua)
+            if reason:
+                print(f'error: {reason}', file=sys.stderr)
+                return 2
         try:
             campaign = prepare(plan, args.key_file)
         except RunFolderError as exc:

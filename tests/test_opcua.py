@@ -260,10 +260,26 @@ def test_a_server_of_another_layout_through_a_tag_map(site, tmp_path):
         assert math.isclose(a, b, rel_tol=1e-9)
 
 
-def test_a_wrong_password_stops_the_campaign_with_the_status_code(site, tmp_path):
-    folder, _ = site
+def test_bad_input_is_one_line_with_the_status_code_exit_2_and_nothing_written(site,
+                                                                               tmp_path):
+    folder, other = site
     with PlantServer(folder, CONFIG, *SERVER_SHORT) as server:
-        proc = run_campaign(tmp_path / 'bad', *gateway_settings(
-            folder, server.endpoint, password='wrong.pw'), timeout=120)
-    assert proc.returncode == 2, proc.stdout + proc.stderr
-    assert 'BadUserAccessDenied' in proc.stdout + proc.stderr
+        e = server.endpoint
+        cases = {
+            'wrong password': (gateway_settings(folder, e, password='wrong.pw'),
+                               'BadUserAccessDenied'),
+            'untrusted certificate': (gateway_settings(folder, e) + [
+                f'opcua.certificate={other}/clients/gateway.pem',
+                f'opcua.private_key={other}/clients/gateway.key.pem'],
+                'BadCertificateUntrusted'),
+            'wrong endpoint': (gateway_settings(folder, e.replace(str(server.port),
+                                                                   str(server.port + 1))),
+                               'BadCommunicationError'),
+        }
+        for name, (sets, code) in cases.items():
+            out = tmp_path / name.replace(' ', '_')
+            proc = run_campaign(out, *sets, timeout=120)
+            errors = [line for line in proc.stderr.splitlines() if line.startswith('error:')]
+            assert proc.returncode == 2 and len(errors) == 1 and code in errors[0], \
+                (name, proc.stdout, proc.stderr)
+            assert not out.exists() or not any(out.iterdir()), name

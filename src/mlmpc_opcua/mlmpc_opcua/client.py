@@ -29,6 +29,17 @@ class Credentials:
     policy: str = 'Basic256Sha256'
 
 
+def credentials(o) -> Credentials:
+    """The gateway's credentials from the config's opcua section."""
+    def path(p):
+        return Path(p) if p else None
+    secure = o.security == 'SignAndEncrypt'
+    return Credentials(path(o.certificate) if secure else None,
+                       path(o.private_key) if secure else None,
+                       path(o.trusted) if secure else None, o.application_uri, o.user,
+                       path(o.password_file), o.policy)
+
+
 def status_name(exc: BaseException) -> str:
     """The OPC UA status code's name of a failure (the client's own failures by the code
     that names them), else the exception's kind."""
@@ -77,3 +88,19 @@ async def resolve(client: Client, unit: int, map_file: Path | None) -> dict:
     for tag in TAGS:
         nodes[tag] = await unit_node.get_child(f'{ns}:{tag}')
     return nodes
+
+
+def refusal(o) -> str:
+    """Why the plant server of the opcua section cannot be used (one line with the status
+    code), or '': checked before a campaign writes anything."""
+    async def attempt():
+        client = await connect(o.endpoint, credentials(o), o.connect_timeout_s)
+        try:
+            await resolve(client, o.unit, Path(o.map) if o.map else None)
+        finally:
+            await client.disconnect()
+    try:
+        asyncio.run(attempt())
+    except Exception as exc:  # noqa: BLE001  (each failure is said by its status code)
+        return failure_line(o.endpoint, exc)
+    return ''

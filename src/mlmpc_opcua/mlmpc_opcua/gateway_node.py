@@ -22,7 +22,7 @@ from mlmpc_core.data import Measurement as CoreMeasurement
 from mlmpc_core.sequence import Drops
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
-from mlmpc_opcua.client import Credentials
+from mlmpc_opcua.client import credentials
 from mlmpc_opcua.link import Link
 from mlmpc_opcua.join import SampleJoin
 from mlmpc_ros import names, qos
@@ -35,17 +35,6 @@ INPUT_STATUS = {'none': Measurement.INPUT_NONE, 'fresh': Measurement.INPUT_FRESH
                 'held': Measurement.INPUT_HELD, 'rejected': Measurement.INPUT_REJECTED}
 EVENTS = {'START': BatchEvent.START, 'END': BatchEvent.END, 'ABORTED': BatchEvent.ABORTED}
 START_TIMEOUT_S = 10.0
-
-
-def credentials(o) -> Credentials:
-    """The gateway's credentials from the opcua section."""
-    def path(p):
-        return Path(p) if p else None
-    secure = o.security == 'SignAndEncrypt'
-    return Credentials(path(o.certificate) if secure else None,
-                       path(o.private_key) if secure else None,
-                       path(o.trusted) if secure else None, o.application_uri, o.user,
-                       path(o.password_file), o.policy)
 
 
 class GatewayNode(ManagedNode):
