@@ -95,4 +95,22 @@ else
   step "system packages: SKIPPED, not root: $SYSTEM_PKGS missing, so tests/test_hmi.py or" \
        "tests/test_deployment.py will fail; as root: apt-get update && apt-get install -y $SYSTEM_PKGS"
 fi
+
+# --- test dependencies: node-opcua (tests/test_opcua.py) ---------------------------------
+# An OPC UA client that is not asyncua, for the interop test: npm ci from the pinned
+# package-lock.json into tests/support/node_client/node_modules (no root; node and npm
+# from the system).
+NODE_CLIENT="$ROOT/tests/support/node_client"
+node_hash=$(hash_of "$NODE_CLIENT/package-lock.json")
+if [ "$(cat "$STAMPS/node-client" 2>/dev/null)" = "$node_hash" ] && [ -d "$NODE_CLIENT/node_modules" ]; then
+  step "node-opcua (tests): up to date"
+elif command -v npm > /dev/null; then
+  step "installing node-opcua for tests/test_opcua.py (npm ci)"
+  (cd "$NODE_CLIENT" && npm ci --no-audit --no-fund > "$STAMPS/npm-node-client.log" 2>&1) \
+    || { tail -20 "$STAMPS/npm-node-client.log" >&2; \
+    fail node-client "npm ci in $NODE_CLIENT failed (see $STAMPS/npm-node-client.log)"; }
+  echo "$node_hash" > "$STAMPS/node-client"
+else
+  step "node-opcua (tests): SKIPPED, no npm: tests/test_opcua.py's interop test will fail"
+fi
 step "ready: source scripts/env.sh"

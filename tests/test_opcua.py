@@ -172,24 +172,31 @@ def test_the_server_refuses_what_a_site_refuses_with_the_status_code(site):
             == 'accepted'  # the viewer may read
 
 
+async def _step(tags, n: int) -> list:
+    """Start batch 1 and answer its first n samples as a controller would; their stamps."""
+    from asyncua import ua
+    ok = await tags['Unit'].call_method(tags['StartBatch'], ua.Variant(1, ua.VariantType.UInt32),
+                                        ua.Variant(1, ua.VariantType.UInt32), '')
+    assert ok[0], ok
+    stamps = []
+    for _ in range(n):
+        dv = await tags['PV'].read_data_value()
+        stamps.append(dv.SourceTimestamp)
+        await tags['MV_Request'].write_value(ua.DataValue(
+            ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=dv.SourceTimestamp))
+        for _ in range(200):  # until the next sample is out
+            if (await tags['PV'].read_data_value()).SourceTimestamp != dv.SourceTimestamp:
+                break
+            await asyncio.sleep(0.01)
+    return stamps
+
+
 async def _passed_and_history(endpoint, cred):
     from asyncua import ua
     client = await connect(endpoint, cred)
     try:
         tags = await resolve(client, 1, None)
-        ok = await tags['Unit'].call_method(tags['StartBatch'], ua.Variant(1, ua.VariantType.UInt32),
-                                            ua.Variant(1, ua.VariantType.UInt32), '')
-        assert ok[0], ok
-        stamps = []
-        for _ in range(3):
-            dv = await tags['PV'].read_data_value()
-            stamps.append(dv.SourceTimestamp)
-            await tags['MV_Request'].write_value(ua.DataValue(
-                ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=dv.SourceTimestamp))
-            for _ in range(100):  # the next sample
-                if (await tags['PV'].read_data_value()).SourceTimestamp != dv.SourceTimestamp:
-                    break
-                await asyncio.sleep(0.01)
+        stamps = await _step(tags, 3)
         try:
             await tags['MV_Request'].write_value(ua.DataValue(
                 ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=stamps[0]))
@@ -214,6 +221,47 @@ def test_a_write_for_a_passed_sample_is_refused_and_counted_and_pv_has_history(s
     stamped = [h for h in history if h.Value.Value]
     assert len(stamped) >= 4  # samples 0..3 of the running batch, by SourceTimestamp
     assert eu.DisplayName.Text == '°C'
+
+
+NODE_CLIENT = ROOT / 'tests' / 'support' / 'node_client'
+
+
+async def _three_samples(endpoint, cred) -> list:
+    client = await connect(endpoint, cred)
+    try:
+        tags = await resolve(client, 1, None)
+        await _step(tags, 3)
+        return [(dv.SourceTimestamp, dv.Value.Value)
+                for dv in await tags['PV'].read_raw_history()]
+    finally:
+        await client.disconnect()
+
+
+def test_another_implementation_node_opcua_connects_browses_reads_and_history_reads(
+        site, tmp_path):
+    """node-opcua (npm, tests/support/node_client, installed by scripts/setup.sh): a
+    certificate of the site CA and a user; browses Site, reads PV, history-reads it."""
+    folder, _ = site
+    assert (NODE_CLIENT / 'node_modules' / 'node-opcua-client').is_dir(), \
+        'run scripts/setup.sh (it installs node-opcua for this test)'
+    certs = folder / 'certs'
+    with PlantServer(folder, CONFIG, '--units', '2', *SERVER_SHORT) as server:
+        ours = asyncio.run(_three_samples(server.endpoint, _cred(folder)))
+        proc = subprocess.run(['node', str(NODE_CLIENT / 'client.js'), server.endpoint,
+                               str(certs / 'clients' / 'node.pem'),
+                               str(certs / 'clients' / 'node.key.pem'), 'view',
+                               str(folder / 'view.pw'), str(tmp_path / 'pki'),
+                               str(certs / 'trusted' / 'ca.pem'),
+                               str(certs / 'crl' / 'ca.crl.der')],
+                              capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    got = json.loads(next(line for line in reversed(proc.stdout.splitlines())
+                          if line.startswith('{"')))  # node-opcua logs to stdout too
+    assert got['units'] == ['Unit_01', 'Unit_02']
+    assert got['history_status'] == 'Good'
+    theirs = [h['v'] for h in got['history']]  # oldest first; asyncua's newest first
+    assert theirs == [v for _, v in reversed(ours)] and len(theirs) >= 4
+    assert got['pv'] == theirs[-1]
 
 
 # --- the graph through the gateway ----------------------------------------------------------

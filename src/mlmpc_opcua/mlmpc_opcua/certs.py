@@ -5,6 +5,8 @@ client's, all signed by the CA, and the trust list both sides load (the CA).
     <out>/server/server.pem, server.key.pem the plant server (URI urn:mlmpc:plant-server)
     <out>/clients/<name>.pem, <name>.key.pem each client (URI urn:mlmpc:client:<name>)
     <out>/trusted/ca.pem                    the trust list: certificates signed by it pass
+    <out>/crl/ca.crl.der                    the CA's revocation list (empty), which
+                                            stacks that check revocation ask for
 Keys are written mode 0600."""
 from __future__ import annotations
 
@@ -70,7 +72,25 @@ def make_ca(out: Path, name: str = 'mlmpc site CA'):
     _write_key(out / 'ca' / 'ca.key.pem', key)
     _write_cert(out / 'ca' / 'ca.pem', cert)
     _write_cert(out / 'trusted' / 'ca.pem', cert)
+    write_crl(out, cert, key)
     return cert, key
+
+
+def write_crl(out: Path, ca_cert: x509.Certificate, ca_key, revoked=()) -> Path:
+    """The CA's revocation list (DER): `revoked` serial numbers."""
+    now = dt.datetime.now(dt.timezone.utc)
+    builder = (x509.CertificateRevocationListBuilder().issuer_name(ca_cert.subject)
+               .last_update(now - dt.timedelta(minutes=5))
+               .next_update(now + dt.timedelta(days=VALID_DAYS)))
+    for serial in revoked:
+        builder = builder.add_revoked_certificate(
+            x509.RevokedCertificateBuilder().serial_number(serial).revocation_date(now)
+            .build())
+    (out / 'crl').mkdir(parents=True, exist_ok=True)
+    path = out / 'crl' / 'ca.crl.der'
+    path.write_bytes(builder.sign(ca_key, hashes.SHA256()).public_bytes(
+        serialization.Encoding.DER))
+    return path
 
 
 def make_leaf(path_stem: Path, common_name: str, uri: str, hosts: list[str], server: bool,
@@ -92,6 +112,8 @@ def make_leaf(path_stem: Path, common_name: str, uri: str, hosts: list[str], ser
             .add_extension(x509.KeyUsage(True, True, True, True, False, False, False, False,
                                          False), critical=True)
             .add_extension(x509.ExtendedKeyUsage(usage), critical=False)
+            .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
+                           critical=False)
             .add_extension(x509.AuthorityKeyIdentifier.from_issuer_public_key(
                 ca_key.public_key()), critical=False)
             .sign(ca_key, hashes.SHA256()))
