@@ -9,6 +9,7 @@ import json
 import math
 import os
 import random
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -331,3 +332,49 @@ def test_bad_input_is_one_line_with_the_status_code_exit_2_and_nothing_written(s
             assert proc.returncode == 2 and len(errors) == 1 and code in errors[0], \
                 (name, proc.stdout, proc.stderr)
             assert not out.exists() or not any(out.iterdir()), name
+
+
+async def _sample_reached(endpoint, cred, batch: int, k: int, timeout=120.0) -> None:
+    client = await connect(endpoint, cred)
+    try:
+        tags = await resolve(client, 1, None)
+        deadline = asyncio.get_running_loop().time() + timeout
+        while asyncio.get_running_loop().time() < deadline:
+            if await tags['Batch'].read_value() == batch and \
+                    await tags['SampleIndex'].read_value() >= k:
+                return
+            await asyncio.sleep(0.02)
+        raise TimeoutError(f'batch {batch} sample {k} not reached')
+    finally:
+        await client.disconnect()
+
+
+def test_the_server_killed_and_started_again_aborts_the_attempt_which_runs_again(
+        site, tmp_path):
+    """As a plant death: the running attempt is aborted, the gateway reconnects by
+    itself to the new server, the batch runs again and the campaign completes."""
+    folder, _ = site
+    long_batch = ['--set', 'plant.batch_minutes=40.0']  # 200 samples: time to cut one
+    server = PlantServer(folder, CONFIG, *long_batch).start()
+    out = tmp_path / 'killed'
+    argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out),
+            '--param', 'learner.sample_timeout_s=3.0']
+    for s in (*SHORT, 'plant.batch_minutes=40.0', *gateway_settings(folder, server.endpoint)):
+        argv += ['--set', s]
+    campaign = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+    try:
+        asyncio.run(_sample_reached(server.endpoint, _cred(folder, 'view', 'view.pw',
+                                                           'viewer'), 1, 20))
+        server.stop(signal.SIGKILL)
+        server = PlantServer(folder, CONFIG, *long_batch, port=server.port).start()
+        output, _ = campaign.communicate(timeout=240)
+    finally:
+        if campaign.poll() is None:
+            campaign.send_signal(signal.SIGINT)
+            campaign.wait(timeout=30)
+        server.stop()
+    assert campaign.returncode == 0, output
+    batches = load_campaign(out, trajectories=False)['batches']
+    assert [b['batch'] for b in batches] == [1, 2]
+    assert batches[0]['attempt'] == 2 and batches[0]['faults'], batches[0]

@@ -65,7 +65,7 @@ class GatewayNode(ManagedNode):
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         o = self.cfg.opcua
         self.link = Link(o.endpoint, credentials(o), o.unit, Path(o.map) if o.map else None,
-                         self.on_notification, o.connect_timeout_s)
+                         self.on_notification, o.connect_timeout_s, self.on_new_server)
         self.link.start()  # a refusal (endpoint, certificate, password) fails configure
         self.get_logger().info(f'plant behind OPC UA: {o.endpoint} unit {o.unit}')
 
@@ -99,6 +99,14 @@ class GatewayNode(ManagedNode):
         return alarm
 
     # --- from the server (the link's thread) ---------------------------------------------
+    def on_new_server(self) -> None:
+        """The server was started again: its run is gone (the learner aborts it when no
+        sample comes and starts it again) and its timestamps begin afresh."""
+        with self.lock:
+            self.join = SampleJoin()
+            self.get_logger().warn('the plant server was started again; batch '
+                                   f'{self.batch} attempt {self.attempt} is lost')
+
     def on_notification(self, tag: str, value, source_stamp) -> None:
         with self.lock:
             for kind, item in self.join.feed(tag, value, source_stamp):

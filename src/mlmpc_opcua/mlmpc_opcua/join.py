@@ -42,7 +42,7 @@ class SampleJoin:
             values[stamp] = value
             while len(values) > KEEP:
                 values.popitem(last=False)
-            if tag == 'PV':
+            if tag == 'PV' and stamp not in self.emitted:  # (a new session re-sends it)
                 self.pending.append(stamp)
         return out + self._flush()
 

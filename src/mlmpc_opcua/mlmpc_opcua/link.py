@@ -17,14 +17,18 @@ from mlmpc_opcua.tags import SAMPLE_TAGS
 
 log = logging.getLogger('mlmpc_opcua.link')
 WATCH_S = 0.5  # how often the session is checked (a read of the server's state)
-PUBLISH_MS = 5  # the subscription's publishing interval
+PUBLISH_MS = 1  # the subscription's publishing interval (ms): what a sample may wait
 
 
 class Link:
     def __init__(self, endpoint: str, cred: Credentials, unit: int, map_file: Path | None,
-                 on_notification, timeout_s: float):
+                 on_notification, timeout_s: float, on_new_server=lambda: None):
+        """on_new_server(): the server was started again since the last session (its
+        samples' timestamps begin afresh); called before its first notification."""
         self.endpoint, self.cred, self.unit, self.map_file = endpoint, cred, unit, map_file
         self.on_notification, self.timeout_s = on_notification, timeout_s
+        self.on_new_server = on_new_server
+        self.server_started = None  # the server's StartTime, as of the last session
         self.loop = asyncio.new_event_loop()
         self.thread = threading.Thread(target=self.loop.run_forever, daemon=True,
                                        name='opcua-link')
@@ -77,6 +81,11 @@ class Link:
         try:
             self.tags = await resolve(self.client, self.unit, self.map_file)
             self.tag_of = {node.nodeid: tag for tag, node in self.tags.items()}
+            started = await self.client.get_node(
+                ua.NodeId(ua.ObjectIds.Server_ServerStatus_StartTime)).read_value()
+            if self.server_started is not None and started != self.server_started:
+                self.on_new_server()
+            self.server_started = started
             sub = await self.client.create_subscription(PUBLISH_MS, self)
             # every write makes a notification: the timestamp changes even where the
             # value does not (a held input)

@@ -1,0 +1,68 @@
+#!/usr/bin/env python3
+"""Benchmark of the plant behind OPC UA: the same real-time campaign (rate factor 48 by
+default) with the ROS plant and through a plant server + gateway, one after the other on
+this machine; prints missed samples and the loop latency (median, p99) of each, and the
+OPC UA hop's added latency. Loop latency: plant node, measurement published -> input
+received; plant server, PV written -> MV_Request received (so it includes the OPC UA
+subscription's publishing and the gateway, both ways). Needs `source scripts/env.sh`.
+
+    python scripts/benchmark_opcua.py [--rate-factor 48] [--batches 1] [--set key=value]
+"""
+import argparse
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / 'tests'))
+sys.path.insert(0, str(REPO / 'scripts'))
+
+from benchmark_graph import latencies_from_logs  # noqa: E402
+from mlmpc_core.summary import load_campaign  # noqa: E402
+from support.opcua_site import PlantServer, build_site, gateway_settings  # noqa: E402
+
+CONFIG = REPO / 'config' / 'reactor_default.yaml'
+
+
+def campaign(out: Path, sets: list[str], rate: float) -> dict:
+    argv = [sys.executable, str(REPO / 'scripts' / 'run_campaign.py'), '--out', str(out),
+            '--config', str(CONFIG), '--timing', 'realtime', '--rate-factor', str(rate),
+            *[a for s in sets for a in ('--set', s)]]
+    proc = subprocess.run(argv, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f'campaign failed ({out}):\n{proc.stdout}\n{proc.stderr}')
+    lat = latencies_from_logs(out)
+    missed = sum(b['missed_samples'] for b in load_campaign(out, trajectories=False)['batches'])
+    return {'median': float(np.median(lat)), 'p99': float(np.percentile(lat, 99)),
+            'samples': len(lat), 'missed': missed}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap.add_argument('--rate-factor', type=float, default=48.0)
+    ap.add_argument('--batches', type=int, default=1)
+    ap.add_argument('--set', action='append', default=[])
+    args = ap.parse_args()
+    sets = [f'batches={args.batches}', 'output.figures=false', *args.set]
+    with tempfile.TemporaryDirectory(prefix='bench_opcua_') as tmp:
+        tmp = Path(tmp)
+        site = build_site(tmp / 'site')
+        ros = campaign(tmp / 'ros', sets, args.rate_factor)
+        server_sets = [a for s in args.set for a in ('--set', s)]
+        with PlantServer(site, CONFIG, '--timing', 'realtime', '--rate-factor',
+                         str(args.rate_factor), *server_sets) as server:
+            opcua = campaign(tmp / 'opcua', sets + gateway_settings(site, server.endpoint),
+                             args.rate_factor)
+    for name, r in (('ROS plant', ros), ('OPC UA', opcua)):
+        print(f'{name:10s} samples {r["samples"]:5d}  missed {r["missed"]}  loop latency '
+              f'median {r["median"]:.2f} ms  p99 {r["p99"]:.2f} ms')
+    print(f'OPC UA hop adds: median {opcua["median"] - ros["median"]:+.2f} ms, '
+          f'p99 {opcua["p99"] - ros["p99"]:+.2f} ms (rate factor {args.rate_factor:g})')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
