@@ -12,7 +12,6 @@ from pathlib import Path
 
 from ament_index_python.packages import get_package_prefix
 
-from mlmpc_opcua.certs import make_site
 from mlmpc_opcua.users import add_user
 
 ROOT = Path(__file__).resolve().parents[2]

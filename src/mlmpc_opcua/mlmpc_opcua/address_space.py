@@ -10,9 +10,14 @@ from asyncua import Server, ua
 from asyncua.common.node import Node
 
 UNECE_UNITS = 'http://www.opcfoundation.org/UA/units/un/cefact'
-# UNECE common codes of the units the case studies use
-UNECE = {'degC': (4408652, '°C'), 'K': (4932940, 'K'), 'kW': (4937556, 'kW'),
-         'mol/l': (5459267, 'mol/l')}
+# UNECE common codes of the units the case studies use (OPC UA Part 8: UnitId packs the
+# code's three characters)
+UNECE = {'degC': ('CEL', '°C'), 'K': ('KEL', 'K'), 'kW': ('KWT', 'kW'),
+         'mol/l': ('C38', 'mol/l')}
+
+
+def unit_id(code: str) -> int:
+    return int.from_bytes(code.encode().rjust(3, b'\0'), 'big')
 
 
 @dataclass(frozen=True)
@@ -31,8 +36,8 @@ def eu_information(label: str) -> ua.EUInformation:
     """EUInformation from a label like 'T [degC]'."""
     found = re.search(r'\[(.+)\]', label)
     unit = found.group(1) if found else ''
-    code, shown = UNECE.get(unit, (-1, unit))
-    return ua.EUInformation(NamespaceUri=UNECE_UNITS, UnitId=code,
+    code, shown = UNECE.get(unit, (None, unit))
+    return ua.EUInformation(NamespaceUri=UNECE_UNITS, UnitId=unit_id(code) if code else -1,
                             DisplayName=ua.LocalizedText(shown),
                             Description=ua.LocalizedText(label))
 

@@ -11,7 +11,7 @@ from asyncua import Client, ua
 from asyncua.crypto.security_policies import SecurityPolicyAes256Sha256RsaPss, \
     SecurityPolicyBasic256Sha256
 
-from mlmpc_opcua.security import server_validator
+from mlmpc_opcua.security import validator
 from mlmpc_opcua.tags import NAMESPACE_URI, TAGS, browse_path, load_map
 
 POLICY_CLASSES = {'Basic256Sha256': SecurityPolicyBasic256Sha256,
@@ -67,9 +67,7 @@ async def connect(endpoint: str, cred: Credentials, timeout: float = 4.0) -> Cli
         await client.set_security(POLICY_CLASSES[cred.policy], str(cred.certificate),
                                   str(cred.private_key))
         if cred.trusted is not None:
-            validator = server_validator(cred.trusted)
-            await validator._trust_store.load()
-            client.certificate_validator = validator
+            client.certificate_validator = await validator(cred.trusted, 'server')
     if cred.user:
         client.set_user(cred.user)
         client.set_password(Path(cred.password_file).read_text().strip()

@@ -56,6 +56,7 @@ class GatewayNode(ManagedNode):
         self.running = False
         self.drops = Drops()
         self.refused_writes = 0
+        self.write_rtt_ms = float('nan')  # the last MV_Request write's round trip
         self.join = SampleJoin()
         self.pub_meas = self.create_publisher(Measurement, names.MEASUREMENT, qos.SAMPLE)
         self.pub_event = self.create_publisher(BatchEvent, names.BATCH_EVENT, qos.EVENT)
@@ -89,6 +90,7 @@ class GatewayNode(ManagedNode):
                 'refused_writes': self.refused_writes,
                 'connection': 'connected' if link and link.connected else 'disconnected',
                 'round_trip_ms': round(link.rtt_ms, 3) if link else float('nan'),
+                'write_round_trip_ms': round(self.write_rtt_ms, 3),
                 'reconnects': link.reconnects if link else 0,
                 'last_error': link.last_error if link else ''}
 
@@ -205,6 +207,7 @@ class GatewayNode(ManagedNode):
         self.link.write_request(sample_stamp, list(msg.u), self._written)
 
     def _written(self, status: str, rtt_ms: float) -> None:
+        self.write_rtt_ms = rtt_ms
         if status != 'Good':
             self.refused_writes += 1
             self.drops.add('mv_request', status)

@@ -83,14 +83,11 @@ class RequestService(AttributeService):
         return results
 
 
-def client_validator(trusted: Path) -> CertificateValidator:
-    """Trusts a client certificate signed by a CA in `trusted` (the trust list)."""
-    opts = (CertificateValidatorOptions.TRUSTED_VALIDATION
-            | CertificateValidatorOptions.PEER_CLIENT)
-    return CertificateValidator(opts, TrustStore([Path(trusted)], []))
-
-
-def server_validator(trusted: Path) -> CertificateValidator:
-    opts = (CertificateValidatorOptions.TRUSTED_VALIDATION
-            | CertificateValidatorOptions.PEER_SERVER)
-    return CertificateValidator(opts, TrustStore([Path(trusted)], []))
+async def validator(trusted: Path, peer: str) -> CertificateValidator:
+    """Trusts a peer certificate ('client' or 'server') signed by a CA in the folder
+    `trusted` (the trust list)."""
+    store = TrustStore([Path(trusted)], [])
+    await store.load()
+    role = CertificateValidatorOptions.PEER_CLIENT if peer == 'client' \
+        else CertificateValidatorOptions.PEER_SERVER
+    return CertificateValidator(CertificateValidatorOptions.TRUSTED_VALIDATION | role, store)

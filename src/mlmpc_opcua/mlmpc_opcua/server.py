@@ -24,7 +24,7 @@ from mlmpc_core.plants import io_sizes, make_plant
 from mlmpc_opcua.address_space import UnitIO, project_layout
 from mlmpc_opcua.certs import SERVER_URI
 from mlmpc_opcua.security import POLICIES, RequestService, SiteRuleset, SiteUsers, \
-    client_validator
+    validator
 from mlmpc_opcua.stepping import UnitStepper
 from mlmpc_opcua.tags import NAMESPACE_URI
 from mlmpc_opcua.unit_runtime import UnitRuntime
@@ -101,9 +101,7 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
         server.set_identity_tokens([ua.UserNameIdentityToken])
         await server.load_certificate(str(args.certs / 'server' / 'server.pem'))
         await server.load_private_key(str(args.certs / 'server' / 'server.key.pem'))
-        validator = client_validator(args.certs / 'trusted')
-        await validator._trust_store.load()
-        server.set_certificate_validator(validator)
+        server.set_certificate_validator(await validator(args.certs / 'trusted', 'client'))
     return server, runtimes
 
 
