@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -26,7 +27,7 @@ from mlmpc_opcua.roles import may_write
 from mlmpc_opcua.stepping import INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, Refused, \
     UnitStepper
 from mlmpc_opcua.users import add_user, check_password, read_users
-from support.opcua_site import PlantServer, build_site, gateway_settings
+from support.opcua_site import PlantServer, build_site, free_port, gateway_settings
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
@@ -77,7 +78,10 @@ def test_join_gives_whole_samples_in_order_with_the_events_around_them():
     """Notifications of one sample come in any order across tags; sample 0 waits for its
     START, END follows sample K; a value the server began with never blocks a sample."""
     join, out = SampleJoin(), []
-    out += join.feed('PV', [0.0], 'boot')  # the initial value: no companions
+    out += join.feed('PV', [0.0], 'boot')  # an initial value with no companions
+    for tag, v in (('States', [0.0, 0.0]), ('SampleIndex', 0), ('MV_Applied', []),
+                   ('InputStatus', 'none'), ('Batch', 0), ('Attempt', 0), ('PV', [0.0])):
+        out += join.feed(tag, v, 'begin')  # the values a unit begins with: batch 0
     start = json.dumps({'event': 'START', 'batch': 1, 'attempt': 1, 'detail': {}})
     end = json.dumps({'event': 'END', 'batch': 1, 'attempt': 1, 'detail': {}})
     values = {'States': [1.0, 2.0], 'MV_Applied': [], 'InputStatus': 'none', 'Batch': 1,
@@ -260,7 +264,8 @@ def test_another_implementation_node_opcua_connects_browses_reads_and_history_re
     assert got['units'] == ['Unit_01', 'Unit_02']
     assert got['history_status'] == 'Good'
     theirs = [h['v'] for h in got['history']]  # oldest first; asyncua's newest first
-    assert theirs == [v for _, v in reversed(ours)] and len(theirs) >= 4
+    # (the server may have held one more sample meanwhile)
+    assert theirs[:len(ours)] == [v for _, v in reversed(ours)] and len(ours) >= 4
     assert got['pv'] == theirs[-1]
 
 
@@ -377,3 +382,38 @@ def test_the_server_killed_and_started_again_aborts_the_attempt_which_runs_again
     batches = load_campaign(out, trajectories=False)['batches']
     assert [b['batch'] for b in batches] == [1, 2]
     assert batches[0]['attempt'] == 2 and batches[0]['faults'], batches[0]
+
+
+def test_the_connection_cut_for_3_s_mid_batch_is_survived_with_held_samples(site, tmp_path):
+    """The server's host unreachable for 3 s (a relay the test cuts): the plant applies
+    its safe input (HELD), the gateway reconnects by itself and reads what the server
+    wrote meanwhile from its history, the record is what the plant applied, and the
+    campaign completes without running a batch again."""
+    from support.tcp_cut import TcpCut
+    folder, _ = site
+    server_args = ['--set', 'plant.batch_minutes=40.0', '--input-timeout-s', '0.2']
+    with PlantServer(folder, CONFIG, *server_args) as server, \
+            TcpCut(server.port, free_port()) as relay:
+        via = f'opc.tcp://127.0.0.1:{relay.port}/mlmpc/'
+        out = tmp_path / 'cut'
+        argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out)]
+        for s in (*SHORT, 'plant.batch_minutes=40.0', *gateway_settings(folder, via)):
+            argv += ['--set', s]
+        campaign = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True)
+        try:
+            asyncio.run(_sample_reached(server.endpoint, _cred(folder, 'view', 'view.pw',
+                                                               'viewer'), 1, 20))
+            relay.cut(3.0)
+            output, _ = campaign.communicate(timeout=240)
+        finally:
+            if campaign.poll() is None:
+                campaign.send_signal(signal.SIGINT)
+                campaign.wait(timeout=30)
+    assert campaign.returncode == 0, output
+    batches = load_campaign(out, trajectories=False)['batches']
+    assert [(b['batch'], b['attempt']) for b in batches] == [(1, 1), (2, 1)], batches
+    assert batches[0]['missed_samples'] >= 5 and batches[0]['degraded'], batches[0]
+    assert batches[1]['missed_samples'] == 0
+    held = np.load(out / 'trajectories' / 'batch_001.npz')
+    assert len(held['u']) == 200  # every interval in the record, as applied

@@ -66,7 +66,8 @@ class GatewayNode(ManagedNode):
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         o = self.cfg.opcua
         self.link = Link(o.endpoint, credentials(o), o.unit, Path(o.map) if o.map else None,
-                         self.on_notification, o.connect_timeout_s, self.on_new_server)
+                         self.on_notification, o.connect_timeout_s, self.on_new_server,
+                         lambda: self.join.last)
         self.link.start()  # a refusal (endpoint, certificate, password) fails configure
         self.get_logger().info(f'plant behind OPC UA: {o.endpoint} unit {o.unit}')
 

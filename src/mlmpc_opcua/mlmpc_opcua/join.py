@@ -4,6 +4,7 @@ puts them back into whole samples, in the order the server wrote them, with the 
 events where the ROS plant publishes them (START before sample 0, END after sample K)."""
 from __future__ import annotations
 
+import bisect
 import json
 from collections import OrderedDict
 
@@ -15,7 +16,8 @@ KEEP = 256  # stamps kept per tag: more than the notifications of one publishing
 class SampleJoin:
     def __init__(self):
         self.values: dict[str, OrderedDict] = {tag: OrderedDict() for tag in SAMPLE_TAGS}
-        self.pending: list = []  # PV stamps not yet emitted, in arrival order
+        self.pending: list = []  # PV stamps not yet emitted, in stamp order
+        self.last = None  # stamp of the last sample out
         self.ends: dict = {}  # stamp -> END event waiting for its sample
         self.emitted: OrderedDict = OrderedDict()  # stamp -> (batch, attempt, k)
         self.started: set = set()  # runs whose START went out
@@ -42,8 +44,10 @@ class SampleJoin:
             values[stamp] = value
             while len(values) > KEEP:
                 values.popitem(last=False)
-            if tag == 'PV' and stamp not in self.emitted:  # (a new session re-sends it)
-                self.pending.append(stamp)
+            # in stamp order; one already out (a new session re-sends it) never again
+            if tag == 'PV' and stamp not in self.emitted and \
+                    (self.last is None or stamp > self.last) and stamp not in self.pending:
+                bisect.insort(self.pending, stamp)
         return out + self._flush()
 
     def _complete(self, stamp) -> bool:
@@ -62,9 +66,13 @@ class SampleJoin:
             s = {t: self.values[t][stamp] for t in SAMPLE_TAGS}
             s['stamp'] = stamp
             run = (s['Batch'], s['Attempt'])
+            if s['Batch'] == 0:  # the values a unit begins with: no sample
+                self.pending.pop(0)
+                continue
             if s['SampleIndex'] == 0 and run not in self.started:
                 break  # sample 0 waits for its START
             self.pending.pop(0)
+            self.last = stamp
             self.emitted[stamp] = (*run, s['SampleIndex'])
             while len(self.emitted) > KEEP:
                 self.emitted.popitem(last=False)

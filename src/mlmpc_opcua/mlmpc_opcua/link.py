@@ -13,7 +13,7 @@ from pathlib import Path
 from asyncua import ua
 
 from mlmpc_opcua.client import Credentials, connect, failure_line, resolve, status_name
-from mlmpc_opcua.tags import SAMPLE_TAGS
+from mlmpc_opcua.tags import HISTORIZED, SAMPLE_TAGS
 
 log = logging.getLogger('mlmpc_opcua.link')
 WATCH_S = 0.5  # how often the session is checked (a read of the server's state)
@@ -22,12 +22,16 @@ PUBLISH_MS = 1  # the subscription's publishing interval (ms): what a sample may
 
 class Link:
     def __init__(self, endpoint: str, cred: Credentials, unit: int, map_file: Path | None,
-                 on_notification, timeout_s: float, on_new_server=lambda: None):
+                 on_notification, timeout_s: float, on_new_server=lambda: None,
+                 last_stamp=lambda: None):
         """on_new_server(): the server was started again since the last session (its
-        samples' timestamps begin afresh); called before its first notification."""
+        samples' timestamps begin afresh); called before its first notification.
+        last_stamp(): the SourceTimestamp of the last sample taken; after a reconnect to
+        the same server, what it wrote since comes from its history first."""
         self.endpoint, self.cred, self.unit, self.map_file = endpoint, cred, unit, map_file
         self.on_notification, self.timeout_s = on_notification, timeout_s
-        self.on_new_server = on_new_server
+        self.on_new_server, self.last_stamp = on_new_server, last_stamp
+        self.held_back = None  # notifications of a new session while its gap is read
         self.server_started = None  # the server's StartTime, as of the last session
         self.loop = asyncio.new_event_loop()
         self.thread = threading.Thread(target=self.loop.run_forever, daemon=True,
@@ -83,25 +87,62 @@ class Link:
             self.tag_of = {node.nodeid: tag for tag, node in self.tags.items()}
             started = await self.client.get_node(
                 ua.NodeId(ua.ObjectIds.Server_ServerStatus_StartTime)).read_value()
-            if self.server_started is not None and started != self.server_started:
+            same_server = started == self.server_started
+            if self.server_started is not None and not same_server:
                 self.on_new_server()
             self.server_started = started
+            since = self.last_stamp() if same_server else None
+            self.held_back = [] if since is not None else None
             sub = await self.client.create_subscription(PUBLISH_MS, self)
             # every write makes a notification: the timestamp changes even where the
             # value does not (a held input)
             flt = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
-            nodes = [self.tags[t] for t in (*SAMPLE_TAGS, 'BatchEvent')]
+            nodes = [self.tags[t] for t in HISTORIZED]
             # (the public subscribe_data_change takes no filter)
             await sub._subscribe(nodes, ua.AttributeIds.Value, flt, queuesize=64)
+            if since is not None:
+                await self._read_gap(since)
         except BaseException:
             await self._disconnect()
             raise
+        finally:
+            held, self.held_back = self.held_back or [], None
+        for item in held:
+            self.on_notification(*item)
         self.connected = True
+
+    async def _read_gap(self, since) -> None:
+        """The samples and events the server wrote since `since` (while the connection
+        was down: held samples, as the plant applied them), from its history. A tag's
+        history holds a value only where it changed, so each sample takes every tag's
+        latest value at or before its timestamp."""
+        history = {}
+        for tag in HISTORIZED:
+            values = [(dv.SourceTimestamp, dv.Value.Value)
+                      for dv in await self.tags[tag].read_raw_history()
+                      if dv.SourceTimestamp is not None]
+            history[tag] = sorted(values, key=lambda item: item[0])
+        gap = [stamp for stamp, _ in history['PV'] if stamp > since]
+        for stamp, value in history['BatchEvent']:
+            if stamp > since:
+                self.on_notification('BatchEvent', value, stamp)
+        for stamp in gap:
+            for tag in SAMPLE_TAGS:
+                earlier = [value for t, value in history[tag] if t <= stamp]
+                if earlier:
+                    self.on_notification(tag, earlier[-1], stamp)
+        log.warning('reconnected: %d samples written meanwhile read from the history',
+                    len(gap))
 
     def datachange_notification(self, node, value, data) -> None:
         tag = self.tag_of.get(node.nodeid)
-        if tag is not None:
-            self.on_notification(tag, value, data.monitored_item.Value.SourceTimestamp)
+        if tag is None:
+            return
+        item = (tag, value, data.monitored_item.Value.SourceTimestamp)
+        if self.held_back is not None:
+            self.held_back.append(item)
+        else:
+            self.on_notification(*item)
 
     def status_change_notification(self, status) -> None:
         log.warning('subscription status: %s', status)

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import datetime as dt
 import logging
 import signal
 import sys
@@ -26,11 +25,10 @@ from mlmpc_opcua.certs import SERVER_URI
 from mlmpc_opcua.security import POLICIES, RequestService, SiteRuleset, SiteUsers, \
     validator
 from mlmpc_opcua.stepping import UnitStepper
-from mlmpc_opcua.tags import NAMESPACE_URI
+from mlmpc_opcua.tags import HISTORIZED, NAMESPACE_URI
 from mlmpc_opcua.unit_runtime import UnitRuntime
 
 log = logging.getLogger('mlmpc_opcua.server')
-HISTORIZED = ('PV', 'MV_Applied')
 
 
 def parser(prog='mlmpc-plant-server') -> argparse.ArgumentParser:
@@ -88,9 +86,11 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
         runtimes.append(rt)
         tag_of.update({node.nodeid: tag for tag, node in tags.items()})
         requests[tags['MV_Request'].nodeid] = rt
+        await rt.stamp_initial_values(HISTORIZED)
         await server.historize_node_data_change(
-            [tags[t] for t in HISTORIZED], period=dt.timedelta(days=7),
-            count=2 * (stepper.K + 1) + 8)  # the running and the last batch
+            # by count (the running and the last batch), not by age: lockstep sample
+            # times are on a clock of their own
+            [tags[t] for t in HISTORIZED], period=None, count=2 * (stepper.K + 1) + 8)
     server.iserver.attribute_service = RequestService(server.iserver.aspace, requests)
     if args.insecure_loopback:
         server.set_security_policy([ua.SecurityPolicyType.NoSecurity])

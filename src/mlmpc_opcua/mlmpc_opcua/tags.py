@@ -34,6 +34,9 @@ TAGS = {
 }
 # what the gateway joins into one Measurement, by the SourceTimestamp they share
 SAMPLE_TAGS = ('PV', 'States', 'SampleIndex', 'MV_Applied', 'InputStatus', 'Batch', 'Attempt')
+# kept in the server's history (the running and the last batch): what a site reads back,
+# and what a gateway reads after a cut
+HISTORIZED = (*SAMPLE_TAGS, 'BatchEvent')
 
 
 def unit_name(index: int) -> str:

@@ -40,6 +40,15 @@ class UnitRuntime:
         self.task: asyncio.Task | None = None
         server.link_method(tags['StartBatch'], self.on_start_batch)
 
+    async def stamp_initial_values(self, tags) -> None:
+        """The values a unit begins with carry EPOCH, before any sample's timestamp, so
+        no reader takes them for a sample newer than the ones to come."""
+        for tag in tags:
+            node = self.tags[tag]
+            dv = await node.read_data_value()
+            await self.server.write_attribute_value(node.nodeid, ua.DataValue(
+                dv.Value, SourceTimestamp=EPOCH, ServerTimestamp=EPOCH))
+
     # --- time ---------------------------------------------------------------------------
     def _next_stamp(self) -> dt.datetime:
         self.seq += 1
