@@ -252,12 +252,6 @@ class OutputSettings(Section):
         return super().from_dict(data, path, owner)
 
 
-__all__ = ['PlantSettings', 'ReferenceSettings', 'OsqpSettings', 'AdaptationSettings',
-           'MpcSettings', 'M1Settings', 'M1LsSettings', 'M2Settings', 'M3Settings',
-           'IlmpcSettings', 'IlcSettings', 'LearnerSettings', 'NmpcSettings',
-           'OutputSettings', 'check_value']
-
-
 @section
 class OpcuaSettings(Section):
     """The plant server the gateway node connects to (plant.interface: opcua). File
@@ -280,3 +274,9 @@ class OpcuaSettings(Section):
         if self.security == 'SignAndEncrypt' and not (self.certificate and self.private_key):
             raise ConfigError(f"config key '{path}.certificate' and '{path}.private_key' "
                               'are needed with security SignAndEncrypt')
+
+
+__all__ = ['PlantSettings', 'ReferenceSettings', 'OsqpSettings', 'AdaptationSettings',
+           'MpcSettings', 'M1Settings', 'M1LsSettings', 'M2Settings', 'M3Settings',
+           'IlmpcSettings', 'IlcSettings', 'LearnerSettings', 'NmpcSettings',
+           'OutputSettings', 'OpcuaSettings', 'check_value']
