@@ -24,6 +24,11 @@ COMMANDS = {
     'mlmpc-benchmark-studies': 'benchmark_studies',
     'mlmpc-command': 'command',
     'mlmpc-users': 'users',
+    'mlmpc-benchmark-opcua': 'benchmark_opcua',
+    # the OPC UA site's programs, from their own package
+    'mlmpc-plant-server': 'mlmpc_opcua.server',
+    'mlmpc-opcua-certs': 'mlmpc_opcua.certs',
+    'mlmpc-opcua-users': 'mlmpc_opcua.users',
 }
 
 setup(
@@ -41,7 +46,7 @@ setup(
     description='The ML-MPC command line: campaigns, batch-log tools, benchmarks.',
     license='Apache-2.0',
     entry_points={
-        'console_scripts': [f'{name} = {package_name}.{module}:main'
+        'console_scripts': [f"{name} = {module if '.' in module else f'{package_name}.{module}'}:main"
                             for name, module in COMMANDS.items()],
     },
 )
