@@ -301,8 +301,7 @@ def test_lockstep_through_opcua_equals_the_ros_plant_and_offline(site, tmp_path)
 def test_a_server_of_another_layout_through_a_tag_map(site, tmp_path):
     folder, _ = site
     map_file = tmp_path / 'site_map.yaml'
-    sys.path.insert(0, str(OTHER_LAYOUT.parent))
-    from other_layout_server import tag_map
+    from support.other_layout_server import tag_map
     map_file.write_text(yaml.safe_dump(tag_map(ns_index=2)))
     with PlantServer(folder, CONFIG, *SERVER_SHORT, program=OTHER_LAYOUT) as server:
         proc = run_campaign(tmp_path / 'mapped', *gateway_settings(folder, server.endpoint),

@@ -13,12 +13,10 @@ import pytest
 import yaml
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / 'src' / 'mlmpc_studies'))
-
-from mlmpc_core.config import load_config  # noqa: E402
-from mlmpc_studies.query import query  # noqa: E402
-from mlmpc_studies.store import TIMING, flatten  # noqa: E402
-from mlmpc_studies.study_file import StudyError, load_study  # noqa: E402
+from mlmpc_core.config import load_config
+from mlmpc_studies.query import query
+from mlmpc_studies.store import TIMING, flatten
+from mlmpc_studies.study_file import StudyError, load_study
 
 SMALL = {'batches': 2, 'plant.batch_minutes': 20, 'output.figures': False}
 

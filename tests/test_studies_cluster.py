@@ -14,11 +14,9 @@ from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_studies import ROOT, SMALL, cli, stored_rows, write_study  # noqa: E402
-
-from mlmpc_studies.store import TIMING  # noqa: E402
-from mlmpc_studies.study_file import load_study  # noqa: E402
+from mlmpc_studies.store import TIMING
+from test_studies import ROOT, SMALL, cli, stored_rows, write_study
+from mlmpc_studies.study_file import load_study
 
 
 def free_port() -> int:
