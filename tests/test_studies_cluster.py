@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 
 from mlmpc_studies.store import TIMING
-from test_studies import ROOT, SMALL, cli, stored_rows, write_study
 from mlmpc_studies.study_file import load_study
+from test_studies import ROOT, SMALL, cli, stored_rows, write_study
 
 
 def free_port() -> int:
