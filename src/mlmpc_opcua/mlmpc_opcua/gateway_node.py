@@ -23,9 +23,11 @@ from mlmpc_core.sequence import Drops
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
 from mlmpc_opcua.client import credentials
+from mlmpc_opcua.gateway_commands import GatewayCommands
 from mlmpc_opcua.link import Link
 from mlmpc_opcua.join import SampleJoin
 from mlmpc_ros import names, qos
+from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
 from mlmpc_ros.convert import measurement_to_msg, stamp
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import declare, read_auth, read_config
@@ -63,6 +65,7 @@ class GatewayNode(ManagedNode):
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK_PUB)
         self.create_subscription(ControlInput, names.CONTROL_INPUT, self.on_input, qos.SAMPLE)
         self.create_service(StartBatch, names.START_BATCH, self.on_start_batch)
+        self.commands = GatewayCommands(self)
         self.create_service(GetStatus, names.status_service('plant'), self.on_status)
         o = self.cfg.opcua
         self.link = Link(o.endpoint, credentials(o), o.unit, Path(o.map) if o.map else None,
@@ -157,24 +160,19 @@ class GatewayNode(ManagedNode):
     def on_start_batch(self, request, response):
         response.n_samples, response.dt = self.K, self.dt
         if not self.active:
-            response.accepted, response.reason = False, \
-                f'waiting: the plant is {self.lifecycle_state}'
-            return response
+            return answer(response, RETRY_LATER, f'waiting: the plant is {self.lifecycle_state}')
         reason = self.auth.rejection(request)
         if reason:
             self.drops.add('start_batch', reason)
-            response.accepted, response.reason = False, reason
-            return response
+            return answer(response, REFUSED, reason)
         need = self.get_parameter('min_measurement_subscribers').value
         have = self.pub_meas.get_subscription_count()
         if have < need:
-            response.accepted = False
-            response.reason = f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}'
-            return response
+            return answer(response, RETRY_LATER,
+                          f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}')
         if self.count_publishers(names.CONTROL_INPUT) < 1:
-            response.accepted = False
-            response.reason = f'waiting for a publisher on {names.CONTROL_INPUT}'
-            return response
+            return answer(response, RETRY_LATER,
+                          f'waiting for a publisher on {names.CONTROL_INPUT}')
         with self.lock:  # the START and sample 0 that follow belong to this run
             previous = (self.batch, self.attempt, self.running)
             self.batch, self.attempt, self.k = int(request.batch), int(request.attempt), 0
@@ -187,8 +185,9 @@ class GatewayNode(ManagedNode):
         if not accepted:
             with self.lock:
                 self.batch, self.attempt, self.running = previous
-        response.accepted, response.reason = bool(accepted), str(reason)
-        return response
+        # a refusal of the server's (a batch still running there, a start out of sequence):
+        # asked again until the learner's plant_wait_s runs out
+        return answer(response, ACCEPTED if accepted else RETRY_LATER, str(reason))
 
     def on_input(self, msg: ControlInput) -> None:
         if not self.active:
