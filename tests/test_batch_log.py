@@ -1,6 +1,9 @@
 """Batch logs: one MCAP file per batch as rosbag2 (Jazzy) writes it, read back bit-exact
 by our reader, by rosbags (an independent implementation) and by mcap's own reader; a
-writer that dies mid-batch never leaves a file under the final name."""
+writer that dies mid-batch never leaves a file under the final name.
+
+One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
+"""
 import json
 import math
 import os

@@ -1,6 +1,8 @@
 """Estimators (Methods 1-3, IL-MPC, ILC) against independent computations.
 
 Data come from an LPV simulation written out here (not lpv.py) or from the reactor plant.
+
+One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
 """
 import copy
 import math

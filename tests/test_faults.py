@@ -16,6 +16,8 @@ on a busy machine).
 The launcher itself (SIGHUP / SIGTERM / SIGKILL of it, re-runs, resume with another
 config) is tests/test_launcher_signals.py and tests/test_launcher.py. Every process a test
 starts is ended by its PID in a `finally`, also when the test fails.
+
+One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
 """
 from __future__ import annotations
 

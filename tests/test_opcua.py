@@ -1,7 +1,10 @@
 """The plant behind OPC UA (mlmpc_opcua): the deciding rules without ROS; a real plant
 server process (127.0.0.1, a free port, ended by its PID) refusing what a site refuses,
 with the status code; and the graph through the gateway giving the ROS plant's numbers,
-also with a server of another layout driven only through a tag map."""
+also with a server of another layout driven only through a tag map.
+
+One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
+"""
 from __future__ import annotations
 
 import asyncio

@@ -2,6 +2,8 @@
 
 Short batches (8 min = 40 samples) keep the suite fast; everything else is the default
 reactor campaign.
+
+One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
 """
 from __future__ import annotations
 

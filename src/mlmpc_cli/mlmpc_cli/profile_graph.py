@@ -22,6 +22,8 @@ counts waiting and preemption too); --profile-window: only the window (the nodes
 profilers are switched on and off with SIGUSR1 / SIGUSR2). cProfile slows the nodes
 down: take the CPU numbers from a run without it.
 --env KEY=VALUE: set in the campaign's environment (e.g. MLMPC_EXECUTOR=single).
+
+Over 400 lines: one command, its profile runs and its report in one place.
 """
 from __future__ import annotations
 

@@ -7,11 +7,12 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import os
 import re
 import secrets
 import stat
 from pathlib import Path
+
+from mlmpc_core.atomic import write_json
 
 ROLES = ('viewer', 'operator')
 # scrypt cost: 2^14 x 8 x 1 takes 16 MB and ~50 ms a try (RFC 7914's interactive setting)
@@ -58,13 +59,7 @@ def add_user(path, name: str, role: str, password: str) -> None:
     salt = secrets.token_bytes(16)
     users[name] = {'role': role, 'salt': salt.hex(),
                    'hash': _hash(password, salt, **SCRYPT).hex(), **SCRYPT}
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + '.tmp')
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, 'w') as fh:
-        json.dump(users, fh, indent=1)
-    os.chmod(tmp, 0o600)
-    tmp.replace(path)
+    write_json(path, users)  # atomic, and 0600: the temporary file is made so
 
 
 def check_password(users: dict, name: str, password: str) -> str | None:

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mlmpc_core.atomic import write_atomic, write_json
 from mlmpc_core.campaign import batch_data
 from mlmpc_core.data import ControlResult, LpvModel
 from mlmpc_core.reference import reference_trajectory
@@ -150,29 +151,20 @@ def _estimate_doc(model: LpvModel, method: str, from_batch: int, source: str) ->
 def write_estimates(path, estimates: list, method: str) -> Path:
     """estimates: [(model, from_batch, source name)]. ``.npz``: arrays stacked per row;
     anything else: JSON (Python's float repr round-trips float64 exactly)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     docs = [_estimate_doc(m, method, b, s) for m, b, s in estimates]
-    tmp = path.with_name(path.name + '.tmp')
-    if path.suffix == '.npz':
-        with open(tmp, 'wb') as fh:
-            # the optional trajectories (u_ff of ILC, the input gain b_hat of an Eq. 26
-            # model) as rows of NaN where a model has none, so every row keeps its own
-            optional = {name: np.array([d[name] if d[name] is not None
-                                        else np.full(len(d['theta_hat']), np.nan)
-                                        for d in docs], float)
-                        for name in ('u_ff', 'b_hat') if any(d[name] is not None for d in docs)}
-            np.savez(fh, method=np.str_(method),
-                     batch=np.array([d['batch'] for d in docs], np.int64),
-                     from_batch=np.array([d['from_batch'] for d in docs], np.int64),
-                     theta_hat=np.array([d['theta_hat'] for d in docs], float),
-                     d_hat=np.array([d['d_hat'] for d in docs], float),
-                     theta_known=np.array([d['theta_known'] for d in docs], bool),
-                     **optional)
-    else:
-        tmp.write_text(json.dumps({'method': method, 'estimates': docs}, indent=1))
-    tmp.replace(path)
-    return path
+    if Path(path).suffix != '.npz':
+        return write_json(path, {'method': method, 'estimates': docs})
+    # the optional trajectories (u_ff of ILC, the input gain b_hat of an Eq. 26 model) as
+    # rows of NaN where a model has none, so every row keeps its own
+    optional = {name: np.array([d[name] if d[name] is not None
+                                else np.full(len(d['theta_hat']), np.nan) for d in docs], float)
+                for name in ('u_ff', 'b_hat') if any(d[name] is not None for d in docs)}
+    return write_atomic(path, lambda fh: np.savez(
+        fh, method=np.str_(method), batch=np.array([d['batch'] for d in docs], np.int64),
+        from_batch=np.array([d['from_batch'] for d in docs], np.int64),
+        theta_hat=np.array([d['theta_hat'] for d in docs], float),
+        d_hat=np.array([d['d_hat'] for d in docs], float),
+        theta_known=np.array([d['theta_known'] for d in docs], bool), **optional))
 
 
 def read_estimates(path) -> list[dict]:

@@ -27,7 +27,7 @@ from mlmpc_opcua.gateway_commands import GatewayCommands
 from mlmpc_opcua.link import Link
 from mlmpc_opcua.join import SampleJoin
 from mlmpc_ros import names, qos
-from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
+from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer, loop_unwired
 from mlmpc_ros.convert import measurement_to_msg, stamp
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import declare, read_auth, read_config
@@ -165,14 +165,9 @@ class GatewayNode(ManagedNode):
         if reason:
             self.drops.add('start_batch', reason)
             return answer(response, REFUSED, reason)
-        need = self.get_parameter('min_measurement_subscribers').value
-        have = self.pub_meas.get_subscription_count()
-        if have < need:
-            return answer(response, RETRY_LATER,
-                          f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}')
-        if self.count_publishers(names.CONTROL_INPUT) < 1:
-            return answer(response, RETRY_LATER,
-                          f'waiting for a publisher on {names.CONTROL_INPUT}')
+        unwired = loop_unwired(self, self.pub_meas)
+        if unwired:
+            return answer(response, RETRY_LATER, unwired)
         with self.lock:  # the START and sample 0 that follow belong to this run
             previous = (self.batch, self.attempt, self.running)
             self.batch, self.attempt, self.k = int(request.batch), int(request.attempt), 0

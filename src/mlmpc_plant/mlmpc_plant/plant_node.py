@@ -45,7 +45,7 @@ from mlmpc_core.trajectory_stats import median_p99
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, PlantCommand, StartBatch
 from mlmpc_ros import names, qos
-from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
+from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer, loop_unwired
 from mlmpc_ros.convert import measurement_to_msg, stamp
 from mlmpc_ros.managed import ManagedNode
 from mlmpc_ros.params import check_parameters, declare, read_auth, read_config, \
@@ -212,14 +212,9 @@ class PlantNode(PhaseCommands, ManagedNode):
             self.get_logger().warn(f'start of batch {run[0]} attempt {run[1]} refused: '
                                    f'{reason}')
             return answer(response, REFUSED, reason)
-        need = self.get_parameter('min_measurement_subscribers').value
-        have = self.pub_meas.get_subscription_count()
-        if have < need:
-            return answer(response, RETRY_LATER,
-                          f'waiting for subscribers on {names.MEASUREMENT}: {have} of {need}')
-        if self.count_publishers(names.CONTROL_INPUT) < 1:
-            return answer(response, RETRY_LATER,
-                          f'waiting for a publisher on {names.CONTROL_INPUT}')
+        unwired = loop_unwired(self, self.pub_meas)
+        if unwired:
+            return answer(response, RETRY_LATER, unwired)
         try:
             scenario = json.loads(request.scenario_json) if request.scenario_json else {}
             if not isinstance(scenario, dict):

@@ -15,11 +15,12 @@ import shutil
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 import traceback
 from contextlib import contextmanager
 from pathlib import Path
+
+from mlmpc_core.atomic import write_bytes
 
 from . import store
 from .study_file import Study, cell_key
@@ -29,11 +30,7 @@ CELLS = 'cells'
 
 
 def _write_json(path: Path, doc) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.')
-    with os.fdopen(fd, 'w') as fh:
-        json.dump(doc, fh, indent=1, sort_keys=True, default=str)
-    os.replace(tmp, path)
+    write_bytes(path, json.dumps(doc, indent=1, sort_keys=True, default=str).encode())
 
 
 class ClusterLost(RuntimeError):

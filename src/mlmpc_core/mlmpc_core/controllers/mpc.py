@@ -33,6 +33,10 @@ of every sample's QP (G, H, the free response to d_hat, the bounds) is computed 
 start_batch for the whole batch (_tables), so compute() is a few vector operations and the
 solver call. qp_data builds one sample's QP from scratch, densely: the reference the tables
 are tested against, bit for bit.
+
+Over 400 lines by choice: the build of the condensed QP, its per-sample update and the
+tables precomputed per batch share one index layout; split, each part would reach into
+the others' arrays.
 """
 from __future__ import annotations
 
