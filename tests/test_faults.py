@@ -38,7 +38,6 @@ import pytest
 import rclpy  # noqa: F401  (no skip: a suite without ROS must fail, not pass)
 
 from mlmpc_core.config import load_config
-from mlmpc_core.plants import make_plant
 from mlmpc_interfaces.msg import ControlInput, Measurement
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_learner.log_tools import batch_from_log
@@ -47,6 +46,7 @@ from mlmpc_ros.auth import CampaignAuth
 
 from support.faults import (K, RUN_CAMPAIGN, STRAY_PEER, Campaign, Watcher, campaign_id,
                             finished_files, kill_node_at, pid_alive, summary_entries)
+from support.resimulate import assert_resimulated
 
 B = 3  # batches of the fault runs; the hit batch is 2
 B_STRAYS = 5  # the stray peer strikes around the first batch after it is wired
@@ -301,12 +301,7 @@ def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path
     for k in held_k:  # safe_input 'hold': the input of the interval before
         assert applied[k] == applied[held_k[0] - 1]
     # the plant's own numbers: simulated again with the logged inputs, bit for bit
-    plant = make_plant(cfg)
-    m = plant.start_batch(2)
-    assert np.array_equal(m.y, meas[0].y) and np.array_equal(m.x, meas[0].x)
-    for k in range(K):
-        m = plant.step(np.array([applied[k]]))
-        assert np.array_equal(m.y, meas[k + 1].y) and np.array_equal(m.x, meas[k + 1].x), k
+    assert_resimulated(cfg, 2, meas, applied[:K])
     # what the learner learned from, and the trajectories file
     data, results, _ = batch_from_log(log, cfg, 2)
     assert np.array_equal(data.u[:, 0], applied)

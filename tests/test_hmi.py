@@ -82,6 +82,14 @@ def sig_digits(text: str) -> int:
     return len(mantissa.replace('.', '').lstrip('0'))
 
 
+def _wait_for_exit_0(launcher, log, timeout_s: float) -> None:
+    """The campaign's launcher ends by itself within timeout_s, with exit code 0."""
+    deadline = time.monotonic() + timeout_s
+    while launcher.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert launcher.returncode == 0, log.read_text()
+
+
 def test_operator_screen_in_a_browser(tmp_path, browser):
     out, port = tmp_path / 'run', free_port()
     log = tmp_path / 'launcher.txt'
@@ -151,10 +159,7 @@ def test_operator_screen_in_a_browser(tmp_path, browser):
                    launcher, log)
         browser.save_screenshot(str(tmp_path / 'hmi.png'))
 
-        deadline = time.monotonic() + 90
-        while launcher.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert launcher.returncode == 0, log.read_text()
+        _wait_for_exit_0(launcher, log, 90)
     finally:
         stop_by_pid(launcher)
 
@@ -315,10 +320,7 @@ def test_operator_logs_in_holds_and_restarts(tmp_path, browser):
                      'r => r.children[2].textContent + " " + r.children[3].textContent);'),
             launcher, log)
         assert {'HOLD ACCEPTED', 'ABORT REFUSED', 'RESTART ACCEPTED'} <= set(trail)
-        deadline = time.monotonic() + 120
-        while launcher.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert launcher.returncode == 0, log.read_text()
+        _wait_for_exit_0(launcher, log, 120)
     finally:
         stop_by_pid(launcher)
     audit = [json.loads(line) for line in (out / 'audit.jsonl').read_text().splitlines()]

@@ -355,6 +355,19 @@ async def _sample_reached(endpoint, cred, batch: int, k: int, timeout=120.0) -> 
         await client.disconnect()
 
 
+def _long_campaign(out, folder, endpoint: str, *options) -> subprocess.Popen:
+    """A 40 min batch campaign through the gateway at `endpoint`, running in the background."""
+    argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out), *options]
+    for s in (*SHORT, 'plant.batch_minutes=40.0', *gateway_settings(folder, endpoint)):
+        argv += ['--set', s]
+    return subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for_sample_20(folder, endpoint: str) -> None:
+    """Until the server's unit 1 is at sample 20 (read as the viewer)."""
+    asyncio.run(_sample_reached(endpoint, _cred(folder, 'view', 'view.pw', 'viewer'), 1, 20))
+
+
 def test_the_server_killed_and_started_again_aborts_the_attempt_which_runs_again(
         site, tmp_path):
     """As a plant death: the running attempt is aborted, the gateway reconnects by
@@ -363,15 +376,10 @@ def test_the_server_killed_and_started_again_aborts_the_attempt_which_runs_again
     long_batch = ['--set', 'plant.batch_minutes=40.0']  # 200 samples: time to cut one
     server = PlantServer(folder, CONFIG, *long_batch).start()
     out = tmp_path / 'killed'
-    argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out),
-            '--param', 'learner.sample_timeout_s=3.0']
-    for s in (*SHORT, 'plant.batch_minutes=40.0', *gateway_settings(folder, server.endpoint)):
-        argv += ['--set', s]
-    campaign = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                text=True)
+    campaign = _long_campaign(out, folder, server.endpoint,
+                              '--param', 'learner.sample_timeout_s=3.0')
     try:
-        asyncio.run(_sample_reached(server.endpoint, _cred(folder, 'view', 'view.pw',
-                                                           'viewer'), 1, 20))
+        _wait_for_sample_20(folder, server.endpoint)
         server.stop(signal.SIGKILL)
         server = PlantServer(folder, CONFIG, *long_batch, port=server.port).start()
         output, _ = campaign.communicate(timeout=240)
@@ -398,14 +406,9 @@ def test_the_connection_cut_for_3_s_mid_batch_is_survived_with_held_samples(site
             TcpCut(server.port, free_port()) as relay:
         via = f'opc.tcp://127.0.0.1:{relay.port}/mlmpc/'
         out = tmp_path / 'cut'
-        argv = [sys.executable, RUN_CAMPAIGN, '--config', str(CONFIG), '--out', str(out)]
-        for s in (*SHORT, 'plant.batch_minutes=40.0', *gateway_settings(folder, via)):
-            argv += ['--set', s]
-        campaign = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                    text=True)
+        campaign = _long_campaign(out, folder, via)
         try:
-            asyncio.run(_sample_reached(server.endpoint, _cred(folder, 'view', 'view.pw',
-                                                               'viewer'), 1, 20))
+            _wait_for_sample_20(folder, server.endpoint)
             relay.cut(3.0)
             output, _ = campaign.communicate(timeout=240)
         finally:

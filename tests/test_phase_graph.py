@@ -15,7 +15,6 @@ import rclpy  # noqa: F401  (no skip: a suite without ROS must fail, not pass)
 
 from mlmpc_core.answers import AnswerStatus
 from mlmpc_core.config import load_config
-from mlmpc_core.plants import make_plant
 from mlmpc_interfaces.msg import Measurement
 from mlmpc_learner.bag import read_batch_log
 from mlmpc_learner.log_tools import batch_from_log
@@ -23,6 +22,7 @@ from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.plant_command import PlantCommander
 from support.faults import K, Campaign, Watcher, campaign_id, summary_entries
+from support.resimulate import assert_resimulated
 
 B = 2
 PARAMS = {'plant': {'input_timeout_s': 1.0, 'min_measurement_subscribers': 3,
@@ -124,12 +124,7 @@ def test_hold_then_restart_completes_and_marks_the_held_samples(watcher, tmp_pat
     assert meas[held_k[-1] + 1].phase == 'RUNNING'
     # the plant simulated again with the logged inputs gives every logged measurement
     applied = np.array([m.u_applied[0] for m in meas[1:]])
-    plant = make_plant(cfg)
-    m = plant.start_batch(1)
-    assert np.array_equal(m.y, meas[0].y) and np.array_equal(m.x, meas[0].x)
-    for k in range(K):
-        m = plant.step(np.array([applied[k]]))
-        assert np.array_equal(m.y, meas[k + 1].y) and np.array_equal(m.x, meas[k + 1].x), k
+    assert_resimulated(cfg, 1, meas, applied[:K])
     _, results, _ = batch_from_log(log, cfg, 1)
     assert [k for k, r in enumerate(results) if r.status == 'operator_hold'] == held_k
     assert not any(r.fallback for r in results)
