@@ -250,7 +250,7 @@ def test_another_implementation_node_opcua_connects_browses_reads_and_history_re
     certificate of the site CA and a user; browses Site, reads PV, history-reads it."""
     folder, _ = site
     assert (NODE_CLIENT / 'node_modules' / 'node-opcua-client').is_dir(), \
-        'run scripts/setup.sh (it installs node-opcua for this test)'
+        'run scripts/test_deps.sh (it installs node-opcua for this test)'
     certs = folder / 'certs'
     with PlantServer(folder, CONFIG, '--units', '2', *SERVER_SHORT) as server:
         ours = asyncio.run(_three_samples(server.endpoint, _cred(folder)))
