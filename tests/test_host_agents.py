@@ -208,7 +208,8 @@ def test_a_host_with_another_key_is_refused_and_changes_no_number(site, tmp_path
     _start_site(site)
     assert site.wait('coordinator') == 0, site.output('coordinator')
     doc = json.loads((site.folder('coordinator') / 'hosts.json').read_text())
-    assert doc['refused'].get('control', 0) >= 3, doc['refused']
+    # counted: how many beats fell in the campaign depends on how long it ran
+    assert doc['refused'].get('control', 0) >= 1, doc['refused']
     assert 'refused the beats of a host calling itself' in site.output('coordinator')
     assert site.procs[STRANGER].poll() is None  # still waiting, nothing started
     assert site.pids(STRANGER) == {}

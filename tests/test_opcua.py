@@ -15,6 +15,7 @@ import random
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -191,7 +192,8 @@ async def _step(tags, n: int) -> list:
         stamps.append(dv.SourceTimestamp)
         await tags['MV_Request'].write_value(ua.DataValue(
             ua.Variant([20.0], ua.VariantType.Double), SourceTimestamp=dv.SourceTimestamp))
-        for _ in range(200):  # until the next sample is out
+        deadline = time.monotonic() + 30.0  # until the next sample is out (a busy computer)
+        while time.monotonic() < deadline:
             if (await tags['PV'].read_data_value()).SourceTimestamp != dv.SourceTimestamp:
                 break
             await asyncio.sleep(0.01)
@@ -238,8 +240,12 @@ async def _three_samples(endpoint, cred) -> list:
     try:
         tags = await resolve(client, 1, None)
         await _step(tags, 3)
-        return [(dv.SourceTimestamp, dv.Value.Value)
-                for dv in await tags['PV'].read_raw_history()]
+        deadline = time.monotonic() + 30.0  # the history has sample 0 and the three after it
+        while True:
+            history = await tags['PV'].read_raw_history()
+            if len(history) >= 4 or time.monotonic() > deadline:
+                return [(dv.SourceTimestamp, dv.Value.Value) for dv in history]
+            await asyncio.sleep(0.05)
     finally:
         await client.disconnect()
 
