@@ -56,7 +56,7 @@ class FrozenDict(dict):
     """A mapping value of a section (a schedule): read-only, picklable, JSON-able."""
 
     def _refuse(self, *args, **kwargs):
-        raise TypeError('a config section is frozen: build a new one (Settings.replace)')
+        raise TypeError('a config section is frozen: build new settings (config.override)')
 
     __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _refuse
     __ior__ = _refuse

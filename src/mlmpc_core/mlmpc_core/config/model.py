@@ -2,7 +2,6 @@
 section under its name (`cfg.reactor`, `cfg.rbd`, ...)."""
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 from ..case_study import CaseStudy, get_case
@@ -120,17 +119,6 @@ class Settings:
         out.update({name: getattr(self, name).to_dict() for name in GENERIC_SECTIONS})
         out[self.case_study.config_section] = self.case.to_dict()
         return out
-
-    def replace(self, **sections) -> 'Settings':
-        """A copy with whole sections (or batches / seed) replaced, checked again."""
-        if 'case' in sections:
-            raise ConfigError('replace the case section by its name')
-        own = self.case_study.config_section
-        if own in sections:
-            sections['case'] = sections.pop(own)
-        new = dataclasses.replace(self, **sections)
-        new.check()
-        return new
 
 
 __all__ = ['Settings', 'GENERIC_SECTIONS', 'TOP_LEVEL', 'generic_defaults']
