@@ -348,5 +348,6 @@ def test_a_node_killed_under_its_agent_is_restarted_by_it(site, tmp_path):
     assert (record['node'], record['pid_old'], record['exit_code']) == ('mpc', mpc, -9)
     entries = summary_entries(site.folder('historian'))
     assert [e['batch'] for e in entries] == [1, 2, 3]
-    cut = next(e for e in entries if e['batch'] == record['batch'])
-    assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
+    # in the entry of the run it cut; a kill as a lockstep batch ends lands in the next run
+    hit = [e['batch'] for e in entries if any(f['kind'] == 'node_restart' for f in e['faults'])]
+    assert hit and hit[0] in (record['batch'], record['batch'] + 1), (record, entries)
