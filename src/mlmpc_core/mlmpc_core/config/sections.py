@@ -246,19 +246,12 @@ class OutputSettings(Section):
     tracking_batches: tuple | None = None  # batches in tracking.png; None: the case's
 
     def check(self, path: str) -> None:
-        tb = self.tracking_batches
-        if tb is not None and not all(
-                isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in tb):
+        tb = self.tracking_batches  # a list in the file is a tuple here (section.freeze)
+        if tb is not None and not (isinstance(tb, tuple) and all(
+                isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in tb)):
+            shown = list(tb) if isinstance(tb, tuple) else tb
             raise ConfigError(f"config key '{path}.tracking_batches' must be null or a list "
-                              f'of batch numbers >= 1, got {list(tb)!r}')
-
-    @classmethod
-    def from_dict(cls, data, path: str, owner: str = ''):
-        tb = data.get('tracking_batches') if hasattr(data, 'get') else None
-        if tb is not None and not isinstance(tb, (list, tuple)):
-            raise ConfigError(f"config key '{path}.tracking_batches' must be null or a list "
-                              f'of batch numbers >= 1, got {tb!r}')
-        return super().from_dict(data, path, owner)
+                              f'of batch numbers >= 1, got {shown!r}')
 
 
 @section
