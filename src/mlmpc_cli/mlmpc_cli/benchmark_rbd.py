@@ -38,14 +38,17 @@ def main(argv=None):
         walls.append(time.perf_counter() - t0)
         nfevs.append(plant.nfev)
     sim = plant.n_samples * plant.dt_s
-    w = float(np.median(walls))
-    print(f'{plant.n_samples} samples, {sim:.0f} s simulated: wall median {w:.2f} s '
-          f'(min {min(walls):.2f}, max {max(walls):.2f}) over {args.repeat} runs, '
-          f'{sim / w:.0f}x real time, {int(np.median(nfevs))} RHS calls per batch '
-          f'(vectorised Jacobian columns count once), load average {os.getloadavg()[0]:.2f}')
-    print(f'real-time factor {sim / w:.0f}x (median): target >= {TARGET_FACTOR:.0f}x, i.e. '
-          f'< {sim / TARGET_FACTOR:.1f} s wall per batch: '
-          f"{'met' if sim / w >= TARGET_FACTOR else 'NOT met'}")
+    wall = float(np.median(walls))
+    factor = sim / wall
+    verdict = 'met' if factor >= TARGET_FACTOR else 'NOT met'
+    lines = (
+        f'{plant.n_samples} samples, {sim:.0f} s simulated: wall median {wall:.2f} s '
+        f'(min {min(walls):.2f}, max {max(walls):.2f}) over {args.repeat} runs, '
+        f'{factor:.0f}x real time, {int(np.median(nfevs))} RHS calls per batch '
+        f'(vectorised Jacobian columns count once), load average {os.getloadavg()[0]:.2f}',
+        f'real-time factor {factor:.0f}x (median): target >= {TARGET_FACTOR:.0f}x, i.e. '
+        f'< {sim / TARGET_FACTOR:.1f} s wall per batch: {verdict}')
+    print('\n'.join(lines))
     return 0
 
 

@@ -79,15 +79,10 @@ def main(argv=None) -> int:
         result = tune(study, args.out, scheduler=args.scheduler, workers=args.workers,
                       trials=args.trials, progress=not args.no_progress)
         return 0 if result is not None else 1
-    except StudyError as exc:
-        print(f'study error: {exc}', file=sys.stderr)
-        return 2
-    except FileNotFoundError as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 2
-    except ClusterLost as exc:
-        print(f'error: {exc}', file=sys.stderr)
-        return 3
+    except (StudyError, FileNotFoundError, ClusterLost) as exc:
+        label = 'study error' if isinstance(exc, StudyError) else 'error'
+        print(f'{label}: {exc}', file=sys.stderr)
+        return 3 if isinstance(exc, ClusterLost) else 2
 
 
 if __name__ == '__main__':
