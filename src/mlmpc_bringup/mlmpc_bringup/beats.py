@@ -1,20 +1,14 @@
-"""The beats of the agents and the coordinator on the graph (host_watch.py says what they
-carry): signed with the campaign's key, checked on receipt."""
+"""The beats of the agents and the coordinator on the graph (mlmpc_core.coordination says
+what they carry): signed with the campaign's key, checked on receipt."""
 from __future__ import annotations
 
 import os
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-
+from mlmpc_core.coordination import BEAT_S, BEAT_TOPIC, beat_detail, read_beat
 from mlmpc_interfaces.msg import BatchEvent
+from mlmpc_learner.coordinated import BEAT_QOS as QOS  # the learner hears the coordinator's
 
-from .host_watch import BEAT_S, BEAT_TOPIC, beat_detail, read_beat
 from .hosts import start_time
-
-# Only the latest beat matters: best effort, so a beat after a cut link is delivered at
-# once (a reliable reader holds it back until the lost ones are repaired, measured: more
-# than 5 s after a 3 s cut), and a late joiner gets none from before it came.
-QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def own_identity() -> str:
@@ -23,10 +17,11 @@ def own_identity() -> str:
 
 
 class Beats:
-    def __init__(self, node, auth, host: str, on_beat, on_refused):
+    def __init__(self, node, auth, host: str, on_beat, on_refused, more: dict | None = None):
         """on_beat(doc) for a beat of this campaign; on_refused(host named, why) for one
-        that does not verify."""
+        that does not verify; more: what else every beat of this sender carries."""
         self.node, self.auth, self.host = node, auth, host
+        self.more = more or {}
         self.identity = own_identity()
         self.on_beat, self.on_refused = on_beat, on_refused
         self.pub = node.create_publisher(BatchEvent, BEAT_TOPIC, QOS)
@@ -49,6 +44,7 @@ class Beats:
             return
         self.next_at = now + BEAT_S
         ev = BatchEvent(event=BatchEvent.REPORT,
-                        detail_json=beat_detail(self.host, self.identity, nodes))
+                        detail_json=beat_detail(self.host, self.identity, nodes,
+                                                       **self.more))
         ev.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(self.auth.sign(ev))

@@ -9,8 +9,12 @@ every node down through its lifecycle.
 Its own folder gets the campaign's summary from the graph's events: summary.json with
 the learner's entry of each batch (from its signed END events; a fleet: one per unit
 folder), and hosts.json, the hosts' record (lost, back, new agents, refused beats).
-Killed, it leaves the nodes alive and active; started again with `--resume` it goes on
-with the same folder.
+A host lost while a run is in progress cuts that run (mlmpc_core.coordination.cut_runs):
+the coordinator says so on /campaign/events (ABORTED, signed), the learner aborts the
+attempt and the batch runs again once the host's nodes are back. Killed, it leaves the
+nodes alive and idle: its beats carry its host timeout, and a learner that hears none for
+that long begins no new run. Started again with `--resume` it goes on with the same
+folder.
 """
 from __future__ import annotations
 
@@ -27,6 +31,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from mlmpc_core.atomic import write_json
+from mlmpc_core.coordination import cut_runs
+from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_ros import names
 from mlmpc_ros.executors import make_executor, spin_for
 
@@ -74,6 +80,19 @@ def finished(out_dir) -> bool:
         return False
 
 
+def _cut(node, followers: dict, host: str, units: list[str], reason: str, notify) -> None:
+    """The runs the lost host cut, announced: each unit's learner aborts its own."""
+    started = {u: (f.current['batch'], f.current['attempt']) for u, f in followers.items()}
+    for unit, (batch, attempt) in cut_runs(units, started,
+                                           {u for u, f in followers.items() if f.done}).items():
+        ev = BatchEvent(event=BatchEvent.ABORTED, batch=batch, attempt=attempt,
+                        detail_json=json.dumps({'reason': reason, 'host': host}))
+        ev.header.stamp = node.get_clock().now().to_msg()
+        followers[unit].supervisor.publish(followers[unit].auth.sign(ev))
+        notify(f'batch {batch} attempt {attempt}{f" of {unit}" if unit else ""} cut: it '
+               'runs again once the host\'s nodes are back')
+
+
 def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
                nodes_per_process: int = 1, progress=None,
                host_timeout_s: float = HOST_TIMEOUT_S, timeout_s: float | None = None,
@@ -118,7 +137,8 @@ def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
 
         beats = Beats(node, site_auth(key_file), COORDINATOR,
                       lambda doc: replaced.extend(watch.beat(doc, time.monotonic(),
-                                                             time.time())), on_refused)
+                                                             time.time())), on_refused,
+                      more={'timeout_s': host_timeout_s})
         notify(f'coordinating campaign {provisioned_id(key_file)} over hosts '
                f"{', '.join(deployment.hosts)}")
         in_turn = UnitsInTurn(list(followers), lambda u: bool(followers[u].current['batch']
@@ -140,6 +160,9 @@ def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
                 replaced.clear()
             for host in watch.lost(now, time.time()):
                 notify(f'host {host!r} lost: no beat for {host_timeout_s:g} s')
+                _cut(node, followers, host, [u for p in procs if p.role in
+                                             deployment.hosts[host] for u in p.units],
+                     f'host {host!r} lost: no beat for {host_timeout_s:g} s', notify)
             try:
                 lifecycle.poll()
             except TransitionFailed as exc:

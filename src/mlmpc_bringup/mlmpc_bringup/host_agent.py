@@ -5,7 +5,9 @@ The agent keeps its host's own folder (`--out`): the node logs, logs/pids.json a
 logs/restarts.json, and, on the learner's host, the campaign's batch logs, trajectories
 and summary.json. It joins the campaign of its key (run_folder.provisioned_id): it
 beats on the graph (host_watch.py) and starts its nodes once it has heard a coordinator
-of that campaign, so a host given another key never takes part. The nodes are managed:
+of that campaign, so a host given another key never takes part; its learner is given the
+coordinator's host timeout (from that beat), so it goes idle while the coordinator is
+away (mlmpc_core.coordination). The nodes are managed:
 the coordinator drives their lifecycle over DDS. A node that dies is restarted (bounded,
 with a backoff, never after exit code 2) and the restart announced on /campaign/events,
 signed, as the launcher does. A node that exits 0 was finalized by the coordinator; once
@@ -80,10 +82,13 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
     try:
         followers = {u.name: UnitFollower(u, node) for u in units}
         heard = {'coordinator': False, 'refused': set()}
+        params = dict(node_params or {})
 
         def on_beat(doc):
             if doc['host'] == COORDINATOR and not heard['coordinator']:
                 heard['coordinator'] = True
+                params['learner'] = {'coordinator_timeout_s': float(doc.get('timeout_s', 0.0)),
+                                     **params.get('learner', {})}
                 notify('coordinator of this campaign heard')
 
         def on_refused(named, why):
@@ -110,9 +115,8 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
                     running = True
                     banner = f'joined {wall_iso(time.time())}' if resume else None
                     for proc in procs:
-                        children.start(proc.name, process_argv(
-                            proc, by_name, node_params or {}, logs),
-                            append=resume, banner=banner)
+                        children.start(proc.name, process_argv(proc, by_name, params, logs),
+                                       append=resume, banner=banner)
                     joined = now
                 if not running:
                     continue

@@ -1,9 +1,8 @@
 """What the coordinator knows of the hosts, from their agents' beats: plain Python, no ROS.
 
-Every agent (host_agent.py) beats every BEAT_S on BEAT_TOPIC, signed with the campaign's
-key: its host, its own identity (PID and start time) and the PID of each node process it
-runs now. The coordinator beats too, and an agent starts its nodes only once it has heard
-a coordinator of its own campaign. From the beats the coordinator tells:
+Every agent (host_agent.py) and the coordinator beat (mlmpc_core.coordination says what a
+beat carries); an agent starts its nodes only once it has heard a coordinator of its own
+campaign. From the beats the coordinator tells:
 
 - nodes replaced: a process whose PID changed since the last beat that named it (its
   agent restarted it, or a new agent on the host started it); the lifecycle manager
@@ -15,27 +14,11 @@ a coordinator of its own campaign. From the beats the coordinator tells:
 """
 from __future__ import annotations
 
-import json
 from collections import Counter
 from dataclasses import dataclass, field
 
-BEAT_TOPIC = '/campaign/hosts'
-BEAT_S = 0.5
-COORDINATOR = 'coordinator'
-
-
-def beat_detail(host: str, agent: str, nodes: dict[str, int]) -> str:
-    return json.dumps({'host': host, 'agent': agent, 'nodes': nodes})
-
-
-def read_beat(detail_json: str) -> dict | None:
-    """The beat's content, None if it is not one."""
-    try:
-        doc = json.loads(detail_json)
-        return doc if isinstance(doc.get('host'), str) and isinstance(doc.get('nodes'), dict) \
-            else None
-    except (ValueError, AttributeError):
-        return None
+from mlmpc_core.coordination import (BEAT_S, BEAT_TOPIC, COORDINATOR,  # noqa: F401
+                                     beat_detail, read_beat)
 
 
 @dataclass

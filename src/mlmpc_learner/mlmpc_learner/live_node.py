@@ -33,6 +33,7 @@ from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, P
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
+from mlmpc_learner.coordinated import Coordinated
 from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup, \
     read_timeouts
@@ -65,6 +66,9 @@ class LiveLearnerNode(ManagedNode):
                 'learner (passive_learner_node), which learner_node starts instead',
                 read_only=True)
         self.checks['supervise'] = (lambda v: v is True, 'false runs passive_learner_node')
+        declare(self, 'coordinator_timeout_s', 0.0, 'under a coordinator (its host timeout): '
+                'no new run while its beats are away; 0: none', read_only=True)
+        self.checks['coordinator_timeout_s'] = (lambda v: v >= 0, 'must be >= 0')
         watch_parameters(self, self.checks)
         self.recorder: BatchRecorder | None = None
         self.picked_up = False
@@ -92,6 +96,8 @@ class LiveLearnerNode(ManagedNode):
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
         self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
         self.ticks = TickTimer(self, self.on_tick)
+        self.coordinated = Coordinated(self, self.get_parameter('coordinator_timeout_s').value,
+                                       self._do)
         self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> '
                                f'{self.out_dir}')
 
@@ -144,6 +150,7 @@ class LiveLearnerNode(ManagedNode):
             self._pick_up()
             self.update_call.last = None
             self.starter.forget()
+        self.coordinated.activated()
         self.recorder.release_held()
         self._arm_tick()
 
@@ -168,6 +175,12 @@ class LiveLearnerNode(ManagedNode):
 
     # --- recording -------------------------------------------------------------------
     def _heard(self, topic: str, msg, raw: bytes, log_ns: int, pub_ns: int) -> None:
+        if topic == names.SUPERVISOR_EVENT and msg.event == BatchEvent.ABORTED:
+            reason = self.coordinated.host_cut(msg, self.sup.run, self._recording())
+            if reason:  # a lost host cut the run: it runs again, as after the plant's death
+                self.recorder.write(topic, raw, log_ns, pub_ns)
+                self._do(self.sup.abort_now(reason, time.monotonic()))
+            return
         if not self.filter.fits(topic, msg, self.sup.run, self._recording()):
             return
         self.recorder.write(topic, raw, log_ns, pub_ns)
@@ -312,7 +325,7 @@ class LiveLearnerNode(ManagedNode):
         self.filter.follow((0, 0))
         self._event(BatchEvent.ABORTED, (a.batch, a.attempt), {'reason': a.reason,
                                                                 'log': dest.name})
-        self._do(self.sup.aborted(time.monotonic()))
+        self.coordinated.next_run(self.sup.aborted)
 
     def _finish(self, a: Finish) -> None:
         run = (a.batch, a.attempt)
@@ -329,12 +342,9 @@ class LiveLearnerNode(ManagedNode):
         entry = self._record(run, data, results, end, path)
         self.get_logger().info(f'batch {a.batch}/{self.B}: error_norm {entry["error_norm"]:.6g}')
         self._estimated(self.models.learned(data), data.batch)
-        actions = self.sup.learned(time.monotonic())
-        if self.sup.phase == Phase.DONE:
-            self._do(actions)
-            return
-        self._event(BatchEvent.END, run, {'entry': entry})
-        self._do(actions)
+        if a.batch < self.B:  # the last one's entry goes with CAMPAIGN_DONE
+            self._event(BatchEvent.END, run, {'entry': entry})
+        self.coordinated.next_run(self.sup.learned)
 
     def _estimated(self, failure: str, batch: int) -> None:
         """An estimator that failed after `batch` kept the model: the campaign goes on."""
