@@ -221,8 +221,10 @@ def test_a_host_with_another_key_is_refused_and_changes_no_number(site, tmp_path
 
 def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     """The control host's agent is SIGKILLed in batch 2 (its MPC ends with it) and started
-    again 5 s later: the coordinator reports the host lost, brings the new MPC up, and the
-    campaign completes; the cut batch is recorded with its fault."""
+    again 5 s later: the coordinator reports the host lost, the learner aborts the cut
+    attempt, the new MPC is brought up and the batch runs again, as after a node's death:
+    the campaign completes, the cut batch is recorded with its faults, and every batch,
+    the one run again too, has the offline loop's numbers."""
     sets = ('plant.batch_minutes=80.0',)  # whole batches: the kill lands mid-batch
     for host in site.deployment.hosts:
         site.agent(host, *sets)
@@ -245,8 +247,12 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     assert [(r['node'], r['pid_old'], r['with_agent']) for r in restarts] == [('mpc', mpc, True)]
     cut = next(e for e in entries if e['batch'] == restarts[0]['batch'])
     assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
-    _same_numbers([e for e in entries if e['batch'] < cut['batch']],
-                  _offline(tmp_path, *sets)[:cut['batch'] - 1])
+    [aborted] = [f for f in cut['faults'] if f['kind'] == 'aborted_attempt']
+    assert aborted['reason'] == "host 'control' lost: no beat for 3 s", aborted
+    assert cut['attempt'] == aborted['attempt'] + 1
+    assert (site.folder('historian') / aborted['log']).is_file()
+    assert f"batch {cut['batch']} attempt {aborted['attempt']} cut" in coordinator
+    _same_numbers(entries, _offline(tmp_path, *sets))
 
 
 def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
@@ -274,18 +280,31 @@ def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
 
 
 def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, tmp_path):
-    """The coordinator SIGKILLed after batch 1: every agent and node lives on (the nodes
-    stay active; the learner goes on with the campaign), and `--coordinate --resume` on
-    the coordinator's folder (its config) sees the campaign to its end and shuts every
-    node down: the summary from the graph's events has every batch, with the numbers of
-    the offline loop."""
-    _start_site(site)
+    """The coordinator SIGKILLed after batch 1: every agent and node lives on, idle: the
+    learner finishes the batch it runs but begins no new one while no beat of the
+    coordinator is heard; `--coordinate --resume` on the coordinator's folder (its config)
+    sees the campaign to its end and shuts every node down: the summary from the graph's
+    events has every batch, with the numbers of the offline loop."""
+    sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
+    for host in site.deployment.hosts:
+        site.agent(host, *sets)
+    site.coordinator('--host-timeout', '1', *_sets(sets))
     summary = site.folder('coordinator') / 'summary.json'
     site.wait_for('batch 1 in the coordinator\'s summary',
                   lambda: summary.is_file() and json.loads(summary.read_text())['batches'])
-    site.procs['coordinator'].send_signal(signal.SIGKILL)
-    site.procs['coordinator'].wait(10)
+    killed = site.procs.pop('coordinator')  # its -9 is not a failure of the site
+    killed.send_signal(signal.SIGKILL)
+    killed.wait(10)
+    historian = site.folder('historian')
+    at_kill = len(summary_entries(historian))
+    learner_log = historian / 'logs' / 'learner.log'
+    site.wait_for('the learner idle', lambda: 'no new run until one is heard'
+                  in learner_log.read_text(errors='replace'), timeout=60)
+    idle = len(summary_entries(historian))
+    assert idle <= at_kill + 1 and idle < 3, (at_kill, idle)  # at most the running one
     time.sleep(3.0)
+    assert len(summary_entries(historian)) == idle
+    assert not (historian / f'batch_00{idle + 1}.mcap.tmp').exists()  # none begun
     for host in site.deployment.hosts:
         assert site.procs[host].poll() is None, site.output(host)
         assert all(pid_alive(p) for p in site.pids(host).values()), host
@@ -293,8 +312,9 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     assert site.wait('coordinator') == 0, site.output('coordinator')
     for host in site.deployment.hosts:
         assert site.wait(host, 30) == 0, site.output(host)
-    _same_numbers(summary_entries(site.folder('coordinator')), _offline(tmp_path))
-    _same_numbers(summary_entries(site.folder('historian')), _offline(tmp_path / 'again'))
+    offline = _offline(tmp_path, *sets)
+    _same_numbers(summary_entries(site.folder('coordinator')), offline)
+    _same_numbers(summary_entries(historian), offline)
 
 
 def test_a_stop_signal_ends_the_agents_nodes_cleanly(site):
