@@ -171,6 +171,15 @@ def _start_site(site: Site, *sets: str) -> None:
     site.coordinator(*_sets(sets))
 
 
+def _in_batch_2(site: Site) -> None:
+    """Once batch 2 runs: the learner RESETs the plant after the MPC took the batch's
+    model (the estimate after batch 1 can take a while on a busy computer)."""
+    plant_log = site.folder('field') / 'logs' / 'plant.log'
+    site.wait_for('batch 2 started', lambda: plant_log.is_file() and 'RESET by learner at '
+                  'batch 1 ' in plant_log.read_text(errors='replace'))
+    time.sleep(0.5)
+
+
 # --- the campaign ---------------------------------------------------------------------
 
 def test_three_agents_give_the_one_host_numbers_each_in_its_own_folder(site, tmp_path):
@@ -229,8 +238,7 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     for host in site.deployment.hosts:
         site.agent(host, *sets)
     site.coordinator('--host-timeout', '3', *_sets(sets))
-    site.wait_for('batch 1 log', (site.folder('historian') / 'batch_001.mcap').is_file)
-    time.sleep(0.5)
+    _in_batch_2(site)
     [mpc] = site.pids('control').values()
     site.procs['control'].send_signal(signal.SIGKILL)
     site.procs['control'].wait(10)
@@ -261,8 +269,7 @@ def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
     the campaign completes with the undisturbed numbers before the cut."""
     sets = ('plant.batch_minutes=80.0',)
     _start_site(site, *sets)
-    site.wait_for('batch 1 log', (site.folder('historian') / 'batch_001.mcap').is_file)
-    time.sleep(0.3)
+    _in_batch_2(site)
     veth = site.hosts.hosts['control'].veth
     subprocess.run(['ip', 'link', 'set', veth, 'down'], check=True)
     try:
