@@ -14,6 +14,7 @@ from mlmpc_interfaces.srv import PlantCommand
 from mlmpc_learner.service_call import ServiceCall
 from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
+from mlmpc_ros.params import declare
 
 # Only the latest beat matters: best effort, so a beat after a cut link is delivered at
 # once (a reliable reader holds it back until the lost ones are repaired, measured: more
@@ -21,11 +22,19 @@ from mlmpc_ros.auth import CampaignAuth
 BEAT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+def declare_coordinator(node) -> dict:
+    """Declares coordinator_timeout_s (an agent gives it the coordinator's host timeout);
+    its check."""
+    declare(node, 'coordinator_timeout_s', 0.0, 'under a coordinator (its host timeout): no '
+            'new run while its beats are away; 0: no coordinator', read_only=True)
+    return {'coordinator_timeout_s': (lambda v: v >= 0, 'must be >= 0')}
+
+
 class Coordinated:
-    def __init__(self, node, timeout_s: float, do):
-        """timeout_s: the coordinator's host timeout (0: no coordinator, never held);
-        do(actions): the node carries out the supervisor's actions."""
+    def __init__(self, node, do):
+        """do(actions): the node carries out the supervisor's actions."""
         self.node, self.do = node, do
+        timeout_s = float(node.get_parameter('coordinator_timeout_s').value)
         self.gate = CoordinatorGate(timeout_s, time.monotonic())
         self.held = None  # the supervisor's step to the next run, while the coordinator is away
         # the site's beats carry the site's campaign id, a fleet unit's learner has its

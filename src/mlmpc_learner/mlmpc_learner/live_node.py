@@ -8,8 +8,10 @@ graph: it records only messages that are signed by the campaign and fit the run 
 progress (mlmpc_core.sequence), counts the rest, and carries out the supervisor's actions.
 At start-up it rebuilds where the campaign stands from its run folder (recovery.py), so a
 replaced learner, or a resumed campaign, goes on after the last finished batch. A run cut
-short (the plant died) is set aside as an incomplete attempt and the batch runs again.
-An MPC that (re)starts asks it for the model of the batch in progress (/learner/get_model).
+short (the plant died, or a coordinator said its host was lost: coordinated.py) is set
+aside as an incomplete attempt and the batch runs again; under a coordinator no new run
+begins while it is away. An MPC that (re)starts asks it for the model of the batch in
+progress (/learner/get_model).
 
 As the batch engine of the unit's ISA-88 phase model (mlmpc_core.phase) it sends RESET
 (/plant/command) and START (StartBatch) for every run; the plant owns the state. A run an
@@ -33,7 +35,7 @@ from mlmpc_core.supervision import Abort, BatchSupervisor, Done, Fail, Finish, P
 from mlmpc_interfaces.msg import BatchEvent, Measurement, ModelUpdate
 from mlmpc_interfaces.srv import GetModel, GetStatus, UpdateModel
 from mlmpc_learner.bag import BatchLogError, read_batch_log
-from mlmpc_learner.coordinated import Coordinated
+from mlmpc_learner.coordinated import Coordinated, declare_coordinator
 from mlmpc_learner.events import learner_event
 from mlmpc_learner.learner_params import declare_out_dir, declare_timeouts, read_setup, \
     read_timeouts
@@ -66,9 +68,7 @@ class LiveLearnerNode(ManagedNode):
                 'learner (passive_learner_node), which learner_node starts instead',
                 read_only=True)
         self.checks['supervise'] = (lambda v: v is True, 'false runs passive_learner_node')
-        declare(self, 'coordinator_timeout_s', 0.0, 'under a coordinator (its host timeout): '
-                'no new run while its beats are away; 0: none', read_only=True)
-        self.checks['coordinator_timeout_s'] = (lambda v: v >= 0, 'must be >= 0')
+        self.checks.update(declare_coordinator(self))
         watch_parameters(self, self.checks)
         self.recorder: BatchRecorder | None = None
         self.picked_up = False
@@ -96,8 +96,7 @@ class LiveLearnerNode(ManagedNode):
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
         self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
         self.ticks = TickTimer(self, self.on_tick)
-        self.coordinated = Coordinated(self, self.get_parameter('coordinator_timeout_s').value,
-                                       self._do)
+        self.coordinated = Coordinated(self, self._do)
         self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> '
                                f'{self.out_dir}')
 
