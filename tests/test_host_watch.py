@@ -2,7 +2,8 @@
 Python, no ROS."""
 import pytest
 
-from mlmpc_bringup.host_watch import HostWatch, beat_detail, read_beat
+from mlmpc_bringup.host_watch import HostWatch
+from mlmpc_core.coordination import beat_detail, read_beat
 
 
 def _beat(host, agent, **nodes):

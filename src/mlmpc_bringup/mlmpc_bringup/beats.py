@@ -44,7 +44,6 @@ class Beats:
             return
         self.next_at = now + BEAT_S
         ev = BatchEvent(event=BatchEvent.REPORT,
-                        detail_json=beat_detail(self.host, self.identity, nodes,
-                                                       **self.more))
+                        detail_json=beat_detail(self.host, self.identity, nodes, **self.more))
         ev.header.stamp = self.node.get_clock().now().to_msg()
         self.pub.publish(self.auth.sign(ev))

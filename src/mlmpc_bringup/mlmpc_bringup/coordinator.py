@@ -31,7 +31,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from mlmpc_core.atomic import write_json
-from mlmpc_core.coordination import cut_runs
+from mlmpc_core.coordination import COORDINATOR, cut_runs
 from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_ros import names
 from mlmpc_ros.executors import make_executor, spin_for
@@ -40,7 +40,7 @@ from .beats import Beats
 from .campaign import (LOOP_S, STOP_SIGNALS, CampaignFailed, GraphUnit, Interrupted,
                        UnitFollower)
 from .deployment import Deployment
-from .host_watch import COORDINATOR, HostWatch
+from .host_watch import HostWatch
 from .layout import layout
 from .lifecycle import LifecycleManager, TransitionFailed
 from .lifecycle_plan import UnitsInTurn
@@ -159,10 +159,11 @@ def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
                                      for i in proc_named[p].node_ids()])
                 replaced.clear()
             for host in watch.lost(now, time.time()):
-                notify(f'host {host!r} lost: no beat for {host_timeout_s:g} s')
+                why = f'host {host!r} lost: no beat for {host_timeout_s:g} s'
+                notify(why)
                 _cut(node, followers, host, [u for p in procs if p.role in
                                              deployment.hosts[host] for u in p.units],
-                     f'host {host!r} lost: no beat for {host_timeout_s:g} s', notify)
+                     why, notify)
             try:
                 lifecycle.poll()
             except TransitionFailed as exc:

@@ -30,13 +30,13 @@ import rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from mlmpc_core.coordination import COORDINATOR
 from mlmpc_ros.executors import make_executor, spin_for
 
 from .beats import Beats
 from .campaign import (STOP_SIGNALS, GraphUnit, UnitFollower, in_progress, process_argv,
                        report_restart)
 from .deployment import Deployment
-from .host_watch import COORDINATOR
 from .layout import layout
 from .processes import Children
 from .run_folder import provisioned_id

@@ -17,9 +17,6 @@ from __future__ import annotations
 from collections import Counter
 from dataclasses import dataclass, field
 
-from mlmpc_core.coordination import (BEAT_S, BEAT_TOPIC, COORDINATOR,  # noqa: F401
-                                     beat_detail, read_beat)
-
 
 @dataclass
 class HostSeen:
