@@ -39,7 +39,7 @@ SERIAL_GRAPH_FILES = {
     'test_ros_foundation.py', 'test_ros_graph.py', 'test_faults.py', 'test_launcher.py',
     'test_launcher_signals.py', 'test_lifecycle.py', 'test_diagnostics.py', 'test_hmi.py',
     'test_log_tools.py', 'test_deployment.py', 'test_fleet.py', 'test_studies_cluster.py',
-    'test_opcua.py', 'test_host_agents.py', 'test_phase_graph.py',
+    'test_opcua.py', 'test_host_agents.py', 'test_phase_graph.py', 'test_opcua_phase.py',
 }
 
 

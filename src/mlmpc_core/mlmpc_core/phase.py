@@ -139,6 +139,16 @@ class PhaseMachine:
         return out
 
 
+def cut_detail(phase: PhaseMachine, stopped: bool, who: str, sample: int, reason: str,
+               safe_input, operator_held) -> dict:
+    """The STOPPED / ABORTED event's detail once the machine reached that state: what the
+    learner keeps of a cut run, from any plant that owns a machine."""
+    verb = 'stopped' if stopped else 'aborted'
+    return {'reason': reason or f'{verb} by {who} at sample {sample}',
+            'state': phase.state.value, 'safe_input': [float(v) for v in safe_input],
+            'operator_held': list(operator_held), 'phase_changes': phase.take_history()}
+
+
 # the changes of a run that went its ordinary way; a summary entry lists the changes only
 # when the run left it (they are always in the batch's log)
 ORDINARY = ((S.COMPLETE, S.IDLE), (S.IDLE, S.RUNNING), (S.RUNNING, S.COMPLETING),

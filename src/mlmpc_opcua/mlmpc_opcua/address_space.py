@@ -97,6 +97,17 @@ async def add_tags(parent: Node, ns, io: UnitIO, name_of=lambda tag: tag) -> dic
     return tags
 
 
+async def add_phase_methods(unit: Node) -> dict[str, Node]:
+    """The unit's phase methods (tags.PHASE_METHODS) on its object, in its namespace, node
+    ids '<the unit's id>.<method>': what the server adds where a layout gave none."""
+    from mlmpc_opcua.tags import PHASE_METHODS
+    S = ua.VariantType.String
+    ns = unit.nodeid.NamespaceIndex
+    return {name: await unit.add_method(ua.NodeId(f'{unit.nodeid.Identifier}.{name}', ns),
+                                        ua.QualifiedName(name, ns), None, [S], [S, S, S])
+            for name in PHASE_METHODS}
+
+
 async def project_layout(server: Server, ns: int, unit: int, io: UnitIO) -> dict[str, Node]:
     """Objects/Site/Unit_NN/<tag>, string node ids 'Site.Unit_NN.<tag>'."""
     from mlmpc_opcua.tags import SITE, unit_name

@@ -12,7 +12,8 @@ from asyncua.crypto.security_policies import SecurityPolicyAes256Sha256RsaPss, \
     SecurityPolicyBasic256Sha256
 
 from mlmpc_opcua.security import validator
-from mlmpc_opcua.tags import NAMESPACE_URI, TAGS, browse_path, load_map
+from mlmpc_core.answers import AnswerStatus
+from mlmpc_opcua.tags import NAMESPACE_URI, PHASE_METHODS, TAGS, browse_path, load_map
 
 POLICY_CLASSES = {'Basic256Sha256': SecurityPolicyBasic256Sha256,
                   'Aes256_Sha256_RsaPss': SecurityPolicyAes256Sha256RsaPss}
@@ -77,15 +78,39 @@ async def connect(endpoint: str, cred: Credentials, timeout: float = 4.0) -> Cli
 
 
 async def resolve(client: Client, unit: int, map_file: Path | None) -> dict:
-    """tag -> Node of `unit`."""
+    """tag -> Node of `unit`; of the phase methods those the unit has."""
     if map_file is not None:
-        return {tag: client.get_node(nid) for tag, nid in load_map(map_file, unit).items()}
-    ns = await client.get_namespace_index(NAMESPACE_URI)
-    unit_node = await client.nodes.objects.get_child([f'{ns}:{n}' for n in browse_path(unit)])
-    nodes = {'Unit': unit_node}
-    for tag in TAGS:
-        nodes[tag] = await unit_node.get_child(f'{ns}:{tag}')
+        nodes = {tag: client.get_node(nid) for tag, nid in load_map(map_file, unit).items()}
+        ns = nodes['Unit'].nodeid.NamespaceIndex
+    else:
+        ns = await client.get_namespace_index(NAMESPACE_URI)
+        unit_node = await client.nodes.objects.get_child([f'{ns}:{n}'
+                                                          for n in browse_path(unit)])
+        nodes = {'Unit': unit_node}
+        for tag in TAGS:
+            nodes[tag] = await unit_node.get_child(f'{ns}:{tag}')
+    for name in PHASE_METHODS:
+        if name not in nodes:  # by browse name on the unit's object, if it has one
+            try:
+                nodes[name] = await nodes['Unit'].get_child(f'{ns}:{name}')
+            except ua.UaStatusCodeError:
+                pass
     return nodes
+
+
+# the status codes of a refusal that may pass: the server not reached now, a batch still
+# in progress there; every other Bad code is a refusal for good
+NOT_NOW = frozenset({'BadNotConnected', 'BadTimeout', 'BadCommunicationError',
+                     'BadServerNotConnected', 'BadConnectionClosed', 'BadSessionClosed',
+                     'BadSessionIdInvalid', 'BadSecureChannelClosed', 'BadServerTooBusy',
+                     'BadTransactionPending'})
+
+
+def answer_status(code: str) -> AnswerStatus:
+    """The graph's answer status of an OPC UA status code's name."""
+    if code == 'Good':
+        return AnswerStatus.ACCEPTED
+    return AnswerStatus.RETRY_LATER if code in NOT_NOW else AnswerStatus.REFUSED
 
 
 def refusal(o) -> str:

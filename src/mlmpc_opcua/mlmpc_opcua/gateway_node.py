@@ -5,8 +5,10 @@ topics, services, signed messages and events; the plant itself runs on the plant
 Each sample comes by data change (the unit's sample tags, joined by their shared
 SourceTimestamp, mlmpc_opcua.join) and goes out as the signed Measurement, then /clock;
 each ControlInput is written to MV_Request, naming its sample by that timestamp; the
-learner's StartBatch is the unit's StartBatch method. /diagnostics: the connection state,
-the round-trip time and the reconnect count."""
+learner's StartBatch is the unit's StartBatch method, /plant/command its phase methods
+(gateway_commands.py); the answers' status is the server's status code's
+(client.answer_status). /diagnostics: the connection state, the round-trip time and the
+reconnect count."""
 from __future__ import annotations
 
 import json
@@ -22,10 +24,13 @@ from mlmpc_core.data import Measurement as CoreMeasurement
 from mlmpc_core.sequence import Drops
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
-from mlmpc_opcua.client import credentials
+from asyncua import ua
+
+from mlmpc_opcua.client import answer_status, credentials
 from mlmpc_opcua.gateway_commands import GatewayCommands
 from mlmpc_opcua.link import Link
 from mlmpc_opcua.join import SampleJoin
+from mlmpc_opcua.tags import JOINED
 from mlmpc_ros import names, qos
 from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer, loop_unwired
 from mlmpc_ros.convert import measurement_to_msg, stamp
@@ -34,8 +39,10 @@ from mlmpc_ros.params import declare, read_auth, read_config
 from mlmpc_ros.spin import run_node
 
 INPUT_STATUS = {'none': Measurement.INPUT_NONE, 'fresh': Measurement.INPUT_FRESH,
-                'held': Measurement.INPUT_HELD, 'rejected': Measurement.INPUT_REJECTED}
-EVENTS = {'START': BatchEvent.START, 'END': BatchEvent.END, 'ABORTED': BatchEvent.ABORTED}
+                'held': Measurement.INPUT_HELD, 'rejected': Measurement.INPUT_REJECTED,
+                'operator_hold': Measurement.INPUT_OPERATOR_HOLD}
+EVENTS = {'START': BatchEvent.START, 'END': BatchEvent.END, 'ABORTED': BatchEvent.ABORTED,
+          'STOPPED': BatchEvent.STOPPED, 'PHASE': BatchEvent.PHASE}
 START_TIMEOUT_S = 10.0
 
 
@@ -45,6 +52,9 @@ class GatewayNode(ManagedNode):
         declare(self, 'min_measurement_subscribers', 2,
                 'a batch starts only once this many readers (MPC, learner) are matched on '
                 'the measurement topic, so sample 0 reaches them')
+        declare(self, 'operator_user', '', "the plant server's user of role operator the "
+                "gateway relays an operator's HOLD, RESTART, STOP, ABORT as ('': refused)")
+        declare(self, 'operator_password_file', '', "that user's password file (0600)")
         self.link = None
         self.lock = threading.Lock()  # the join and the run, shared with the link's thread
 
@@ -55,11 +65,13 @@ class GatewayNode(ManagedNode):
         self.dt = float(self.cfg.plant.dt)
         self.sample_seconds = self.dt * 60.0
         self.batch = self.attempt = self.k = 0
+        self.last_started = None  # (batch, attempt) the server took last; None: none yet
+        self.phase_state = 'IDLE'  # the unit's, as the server last wrote it
         self.running = False
         self.drops = Drops()
         self.refused_writes = 0
         self.write_rtt_ms = float('nan')  # the last MV_Request write's round trip
-        self.join = SampleJoin()
+        self.join = SampleJoin(JOINED)
         self.pub_meas = self.create_publisher(Measurement, names.MEASUREMENT, qos.SAMPLE)
         self.pub_event = self.create_publisher(BatchEvent, names.BATCH_EVENT, qos.EVENT)
         self.pub_clock = self.create_publisher(Clock, names.CLOCK, qos.CLOCK_PUB)
@@ -109,12 +121,15 @@ class GatewayNode(ManagedNode):
         """The server was started again: its run is gone (the learner aborts it when no
         sample comes and starts it again) and its timestamps begin afresh."""
         with self.lock:
-            self.join = SampleJoin()
+            self.join = SampleJoin(JOINED)
+            self.last_started = None
             self.get_logger().warn('the plant server was started again; batch '
                                    f'{self.batch} attempt {self.attempt} is lost')
 
     def on_notification(self, tag: str, value, source_stamp) -> None:
         with self.lock:
+            if tag == 'PhaseState':
+                self.phase_state = value
             for kind, item in self.join.feed(tag, value, source_stamp):
                 if kind == 'sample':
                     self._publish(item)
@@ -132,8 +147,10 @@ class GatewayNode(ManagedNode):
                             y=np.asarray(s['PV'], dtype=float),
                             x=np.asarray(s['States'], dtype=float))
         u = s['MV_Applied'] if self.k > 0 else None
-        msg = self.auth.sign(measurement_to_msg(m, self._sim_seconds(self.k), self.attempt, u,
-                                                INPUT_STATUS[s['InputStatus']]))
+        msg = measurement_to_msg(m, self._sim_seconds(self.k), self.attempt, u,
+                                 INPUT_STATUS[s['InputStatus']])
+        msg.phase = s['PhaseState']
+        msg = self.auth.sign(msg)
         self.pub_meas.publish(msg)
         self.pub_clock.publish(Clock(clock=msg.header.stamp))
 
@@ -141,7 +158,7 @@ class GatewayNode(ManagedNode):
         if (ev['batch'], ev['attempt']) != (self.batch, self.attempt):
             return
         kind = ev['event']
-        if kind != 'START':
+        if kind not in ('START', 'PHASE'):
             self.running = False
         if kind == 'END':
             self.k = self.K
@@ -172,17 +189,23 @@ class GatewayNode(ManagedNode):
             previous = (self.batch, self.attempt, self.running)
             self.batch, self.attempt, self.k = int(request.batch), int(request.attempt), 0
             self.running = True
+        args = [ua.Variant(self.batch, ua.VariantType.UInt32),
+                ua.Variant(self.attempt, ua.VariantType.UInt32),
+                ua.Variant(request.scenario_json, ua.VariantType.String)]
         try:
-            accepted, reason, n, dt = self.link.start_batch(
-                self.batch, self.attempt, request.scenario_json, START_TIMEOUT_S)
+            code, outputs = self.link.call('StartBatch', args, START_TIMEOUT_S)
         except Exception as exc:  # noqa: BLE001  (the server went away meanwhile)
-            accepted, reason = False, f'waiting: the plant server did not answer ({exc!r})'
-        if not accepted:
-            with self.lock:
+            code, outputs = 'BadTimeout', [False, f'the plant server did not answer ({exc!r})']
+        status = answer_status(code)
+        reason = outputs[1] if len(outputs) > 1 and outputs[1] else code
+        with self.lock:
+            if status == ACCEPTED:
+                self.last_started = (self.batch, self.attempt)
+            else:
                 self.batch, self.attempt, self.running = previous
-        # a refusal of the server's (a batch still running there, a start out of sequence):
-        # asked again until the learner's plant_wait_s runs out
-        return answer(response, ACCEPTED if accepted else RETRY_LATER, str(reason))
+        # a batch still in progress there, the server not reached: asked again until the
+        # learner's plant_wait_s runs out; any other refusal is for good
+        return answer(response, status, '' if status == ACCEPTED else f'{code}: {reason}')
 
     def on_input(self, msg: ControlInput) -> None:
         if not self.active:
@@ -214,7 +237,7 @@ class GatewayNode(ManagedNode):
         response.batch, response.sample = self.batch, self.k
         response.missed_samples = 0  # the server counts them (the END event)
         response.rejected_measurements = 0
-        response.detail_json = json.dumps({'attempt': self.attempt, **{
+        response.detail_json = json.dumps({'attempt': self.attempt, 'phase': self.phase_state, **{
             k: v for k, v in self.health_values().items() if k not in ('batch', 'sample')}})
         return response
 

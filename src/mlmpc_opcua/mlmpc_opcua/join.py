@@ -1,7 +1,8 @@
 """The gateway's join (no ROS): the server writes each sample as several tags sharing one
 SourceTimestamp; data-change notifications come per tag, in no order across tags. This
 puts them back into whole samples, in the order the server wrote them, with the batch
-events where the ROS plant publishes them (START before sample 0, END after sample K)."""
+events where the ROS plant publishes them (START before sample 0, END after sample K).
+`tags`: the tags a whole sample has (the gateway's: the measurement and the phase state)."""
 from __future__ import annotations
 
 import bisect
@@ -14,8 +15,9 @@ KEEP = 256  # stamps kept per tag: more than the notifications of one publishing
 
 
 class SampleJoin:
-    def __init__(self):
-        self.values: dict[str, OrderedDict] = {tag: OrderedDict() for tag in SAMPLE_TAGS}
+    def __init__(self, tags=SAMPLE_TAGS):
+        self.tags = tuple(tags)
+        self.values: dict[str, OrderedDict] = {tag: OrderedDict() for tag in self.tags}
         self.pending: list = []  # PV stamps not yet emitted, in stamp order
         self.last = None  # stamp of the last sample out
         self.ends: dict = {}  # stamp -> END event waiting for its sample
@@ -51,7 +53,7 @@ class SampleJoin:
         return out + self._flush()
 
     def _complete(self, stamp) -> bool:
-        return all(stamp in self.values[t] for t in SAMPLE_TAGS)
+        return all(stamp in self.values[t] for t in self.tags)
 
     def _flush(self) -> list:
         out = []
@@ -63,7 +65,7 @@ class SampleJoin:
                     self.incomplete += 1
                     continue
                 break
-            s = {t: self.values[t][stamp] for t in SAMPLE_TAGS}
+            s = {t: self.values[t][stamp] for t in self.tags}
             s['stamp'] = stamp
             run = (s['Batch'], s['Attempt'])
             if s['Batch'] == 0:  # the values a unit begins with: no sample

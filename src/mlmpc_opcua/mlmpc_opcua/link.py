@@ -1,6 +1,7 @@
 """The gateway's OPC UA session (no ROS): connect, subscribe to a unit's sample tags by
-data change, write MV_Request, call StartBatch, and reconnect by itself when the server
-is gone. Runs on an asyncio loop of its own thread; `on_notification(tag, value, stamp)`
+data change, write MV_Request, call the unit's methods (StartBatch, the phase commands;
+an operator's on a session of the operator's login), and reconnect by itself when the
+server is gone. Runs on an asyncio loop of its own thread; `on_notification(tag, value, stamp)`
 is called there, in arrival order."""
 from __future__ import annotations
 
@@ -13,11 +14,23 @@ from pathlib import Path
 from asyncua import ua
 
 from mlmpc_opcua.client import Credentials, connect, failure_line, resolve, status_name
-from mlmpc_opcua.tags import HISTORIZED, SAMPLE_TAGS
+from mlmpc_opcua.tags import HISTORIZED, JOINED
 
 log = logging.getLogger('mlmpc_opcua.link')
 WATCH_S = 0.5  # how often the session is checked (a read of the server's state)
 PUBLISH_MS = 1  # the subscription's publishing interval (ms): what a sample may wait
+QUEUE = 64  # notifications a monitored item keeps between publishes
+
+
+def monitored_item(node, handle: int, mfilter) -> ua.MonitoredItemCreateRequest:
+    """A data-change item of the node's Value with a filter (Subscription's
+    subscribe_data_change takes none)."""
+    return ua.MonitoredItemCreateRequest(
+        ItemToMonitor=ua.ReadValueId(NodeId=node.nodeid, AttributeId=ua.AttributeIds.Value),
+        MonitoringMode=ua.MonitoringMode.Reporting,
+        RequestedParameters=ua.MonitoringParameters(
+            ClientHandle=handle, SamplingInterval=0.0, QueueSize=QUEUE, DiscardOldest=True,
+            Filter=mfilter))
 
 
 class Link:
@@ -75,9 +88,10 @@ class Link:
         """Write MV_Request for the sample of `stamp`; done(status code name, rtt_ms)."""
         asyncio.run_coroutine_threadsafe(self._write(stamp, u, done), self.loop)
 
-    def start_batch(self, batch: int, attempt: int, scenario_json: str, timeout: float):
-        """(accepted, reason, n_samples, dt) from the server's StartBatch."""
-        return self._run(self._start(batch, attempt, scenario_json), timeout)
+    def call(self, method: str, args: list, timeout: float, login: Credentials | None = None):
+        """(status code name, outputs) of the unit's method `method` (a tag), on this
+        session, or with `login` on a session of its own for this call."""
+        return self._run(self._call(method, args, login), timeout)
 
     # --- on the loop ---------------------------------------------------------------------
     async def _connect(self) -> None:
@@ -97,9 +111,11 @@ class Link:
             # every write makes a notification: the timestamp changes even where the
             # value does not (a held input)
             flt = ua.DataChangeFilter(Trigger=ua.DataChangeTrigger.StatusValueTimestamp)
-            nodes = [self.tags[t] for t in HISTORIZED]
-            # (the public subscribe_data_change takes no filter)
-            await sub._subscribe(nodes, ua.AttributeIds.Value, flt, queuesize=64)
+            items = [monitored_item(self.tags[t], handle, flt)
+                     for handle, t in enumerate(HISTORIZED, 1)]
+            for created in await sub.create_monitored_items(items):
+                if isinstance(created, ua.StatusCode):
+                    created.check()
             if since is not None:
                 await self._read_gap(since)
         except BaseException:
@@ -127,7 +143,7 @@ class Link:
             if stamp > since:
                 self.on_notification('BatchEvent', value, stamp)
         for stamp in gap:
-            for tag in SAMPLE_TAGS:
+            for tag in JOINED:
                 earlier = [value for t, value in history[tag] if t <= stamp]
                 if earlier:
                     self.on_notification(tag, earlier[-1], stamp)
@@ -191,10 +207,26 @@ class Link:
         except Exception as exc:  # noqa: BLE001
             done(status_name(exc), float('nan'))
 
-    async def _start(self, batch, attempt, scenario_json):
+    async def _call(self, method: str, args: list, login: Credentials | None):
         if not self.connected:
-            return False, 'waiting: the plant server is not connected', 0, 0.0
-        return await self.tags['Unit'].call_method(
-            self.tags['StartBatch'], ua.Variant(batch, ua.VariantType.UInt32),
-            ua.Variant(attempt, ua.VariantType.UInt32),
-            ua.Variant(scenario_json, ua.VariantType.String))
+            return 'BadNotConnected', []
+        if method not in self.tags:
+            return 'BadMethodInvalid', []
+        request = ua.CallMethodRequest(ObjectId=self.tags['Unit'].nodeid,
+                                       MethodId=self.tags[method].nodeid, InputArguments=args)
+        client = None
+        try:
+            client = self.client if login is None else \
+                await connect(self.endpoint, login, self.timeout_s)
+            # the service's own call: Node.call_method raises on a Bad status code and
+            # drops the outputs that say why
+            [result] = await client.uaclient.call([request])
+        except Exception as exc:  # noqa: BLE001  (its status code says what failed)
+            return status_name(exc), []
+        finally:
+            if login is not None and client is not None:
+                try:
+                    await asyncio.wait_for(client.disconnect(), 2.0)
+                except Exception:  # noqa: BLE001
+                    pass
+        return result.StatusCode.name, [v.Value for v in result.OutputArguments or []]

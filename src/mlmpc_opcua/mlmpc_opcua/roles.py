@@ -2,10 +2,11 @@
 from __future__ import annotations
 
 ROLES = ('controller', 'operator', 'viewer')
-# the tags a role may write or call; every role may read and browse
-# (the controller also starts batches: the graph's gateway does so as the learner asks)
-WRITES = {'controller': frozenset({'MV_Request', 'StartBatch'}),
-          'operator': frozenset({'StartBatch'}),
+# the tags a role may write or call; every role may read and browse. The controller (the
+# graph's gateway) starts batches as the learner asks, with the RESET that comes first;
+# only an operator holds, restarts, stops or aborts a batch
+WRITES = {'controller': frozenset({'MV_Request', 'StartBatch', 'Reset'}),
+          'operator': frozenset({'StartBatch', 'Hold', 'Restart', 'Stop', 'Abort', 'Reset'}),
           'viewer': frozenset()}
 
 

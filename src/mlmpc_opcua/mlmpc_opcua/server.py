@@ -5,7 +5,8 @@ DCS runs it: started on its own, before a campaign, and up after one ends.
         --certs SITE_DIR --users SECRETS_FILE [--timing lockstep|realtime]
 
 Only Basic256Sha256 and Aes256_Sha256_RsaPss with SignAndEncrypt are offered;
---insecure-loopback binds 127.0.0.1 only and offers security None (debugging)."""
+--insecure-loopback binds 127.0.0.1 only and offers security None (debugging). Each unit
+owns its ISA-88 phase state; its phase methods are added where a layout gives none."""
 from __future__ import annotations
 
 import argparse
@@ -20,12 +21,12 @@ from asyncua import Server, ua
 
 from mlmpc_core.config import ConfigError, load_config
 from mlmpc_core.plants import io_sizes, make_plant
-from mlmpc_opcua.address_space import UnitIO, project_layout
+from mlmpc_opcua.address_space import UnitIO, add_phase_methods, project_layout
 from mlmpc_opcua.certs import SERVER_URI
 from mlmpc_opcua.security import POLICIES, RequestService, SiteRuleset, SiteUsers, \
     validator
 from mlmpc_opcua.stepping import UnitStepper
-from mlmpc_opcua.tags import HISTORIZED, NAMESPACE_URI
+from mlmpc_opcua.tags import HISTORIZED, NAMESPACE_URI, PHASE_METHODS
 from mlmpc_opcua.unit_runtime import UnitRuntime
 
 log = logging.getLogger('mlmpc_opcua.server')
@@ -46,6 +47,9 @@ def parser(prog='mlmpc-plant-server') -> argparse.ArgumentParser:
                     help='realtime: sim seconds per wall second')
     ap.add_argument('--input-timeout-s', type=float, default=5.0,
                     help='lockstep: wall seconds to wait for an MV_Request')
+    ap.add_argument('--held-sample-s', type=float, default=0.5,
+                    help='lockstep: wall seconds per sample while an operator holds a unit '
+                         '(the process keeps evolving)')
     ap.add_argument('--safe-input', default='hold')
     ap.add_argument('--namespace', default=NAMESPACE_URI)
     return ap
@@ -80,9 +84,11 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
     runtimes, tag_of, requests = [], {}, {}
     for unit in range(1, args.units + 1):
         tags = await layout(server, ns, unit, io)
+        if not any(name in tags for name in PHASE_METHODS):
+            tags.update(await add_phase_methods(tags['Unit']))
         stepper = UnitStepper(cfg, args.safe_input)
         rt = UnitRuntime(server, stepper, tags, args.timing, args.rate_factor,
-                         args.input_timeout_s)
+                         args.input_timeout_s, args.held_sample_s)
         runtimes.append(rt)
         tag_of.update({node.nodeid: tag for tag, node in tags.items()})
         requests[tags['MV_Request'].nodeid] = rt

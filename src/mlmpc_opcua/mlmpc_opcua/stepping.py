@@ -4,7 +4,13 @@ sample gets (fresh, held, rejected), which requests are refused, and the END det
 The rule is the plant node's: an input is taken only for the running run's current
 sample; one for a sample the plant has passed is refused (counted late if that sample got
 the safe input, else a duplicate); a malformed one gets the safe input (REJECTED); a
-sample with no input in time gets the safe input (HELD)."""
+sample with no input in time gets the safe input (HELD).
+
+The unit's ISA-88 phase state is the plant node's too (mlmpc_core.phase): while an
+operator holds the unit (HOLDING, HELD, RESTARTING) every interval gets the safe input
+(OPERATOR_HOLD) and the process keeps evolving; RESTART rejoins at the next sample; STOP
+and ABORT cut the run (STOPPED, ABORTED); START from IDLE only, so RESET comes first.
+Every change is kept for the unit's PHASE events (`take_changes`)."""
 from __future__ import annotations
 
 import time
@@ -12,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mlmpc_core.phase import ACTIVE, OPERATOR_HOLD, Change, Command, PhaseMachine, \
+    Refusal, State, cut_detail
 from mlmpc_core.plants import make_plant
 from mlmpc_core.safe_input import parse_safe_input, safe_input
 from mlmpc_core.sequence import Drops, start_rejection
@@ -19,9 +27,11 @@ from mlmpc_core.summary import jsonable
 from mlmpc_core.trajectory_stats import median_p99
 
 # InputStatus, as mlmpc_interfaces/Measurement numbers them
-INPUT_NONE, INPUT_FRESH, INPUT_HELD, INPUT_REJECTED = 0, 1, 2, 3
+INPUT_NONE, INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, INPUT_OPERATOR_HOLD = 0, 1, 2, 3, 4
 INPUT_STATUS_NAMES = {INPUT_NONE: 'none', INPUT_FRESH: 'fresh', INPUT_HELD: 'held',
-                      INPUT_REJECTED: 'rejected'}
+                      INPUT_REJECTED: 'rejected', INPUT_OPERATOR_HOLD: 'operator_hold'}
+# a refusal by the phase state; a batch still in progress (it ends by itself: ask again)
+BAD_STATE, IN_PROGRESS = 'BadInvalidState', 'BadTransactionPending'
 
 
 class Refused(Exception):
@@ -57,7 +67,8 @@ class UnitStepper:
         self.dt = float(self.plant.dt)
         self.batch = self.attempt = self.k = 0
         self.last_started = None  # (batch, attempt); None: a fresh plant
-        self.running = False
+        self.phase = PhaseMachine()
+        self.changes: list[Change] = []  # not yet reported as PHASE events
         self.u_last = np.array([self.u_init])
         self.u_fresh = None  # (u, status) taken for the current sample
         self.published_at = 0.0
@@ -70,6 +81,23 @@ class UnitStepper:
         self.held: list[int] = []
         self.late: list[int] = []
         self.rejected_inputs = 0
+        self.operator_held: list[int] = []  # intervals an operator held (ISA-88 HELD)
+
+    @property
+    def running(self) -> bool:
+        return self.phase.state in ACTIVE
+
+    @property
+    def held_by_operator(self) -> bool:
+        return self.phase.state in OPERATOR_HOLD
+
+    def _go(self, change: Change | None) -> None:
+        if change is not None:
+            self.changes.append(change)
+
+    def take_changes(self) -> list[Change]:
+        out, self.changes = self.changes, []
+        return out
 
     @property
     def missed(self) -> int:
@@ -79,12 +107,14 @@ class UnitStepper:
         """Sample 0 of the run and the START detail; Refused if the plant does not take it."""
         run = (int(batch), int(attempt))
         if self.running:
-            raise Refused('BadInvalidState',
+            raise Refused(IN_PROGRESS,
                           f'batch {self.batch} attempt {self.attempt} is still running')
         reason = start_rejection(run, self.last_started)
         if reason:
             self.drops.add('start_batch', reason)
             raise Refused('BadInvalidArgument', reason)
+        if self.phase.state != State.IDLE:
+            raise Refused(BAD_STATE, f'the plant is {self.phase.state.value}: RESET first')
         if not isinstance(scenario, dict):
             raise Refused('BadInvalidArgument', 'scenario_json must be a JSON object')
         try:
@@ -96,7 +126,7 @@ class UnitStepper:
         self.k = 0
         self.u_last = np.array([self.u_init])
         self.u_fresh = None
-        self.running = True
+        self._go(self.phase.command(Command.START, 'learner', 0, time.time()))
         theta = float(self.plant.theta)
         detail = {'scenario': scenario, 'theta': theta if np.isfinite(theta) else None}
         return self._sample(m0, None, INPUT_NONE), detail
@@ -111,7 +141,7 @@ class UnitStepper:
         """Take the input for sample k: INPUT_FRESH, or INPUT_REJECTED (malformed: the
         safe input is taken instead). Refused when it is not for the current sample."""
         if not self.running:
-            raise Refused('BadInvalidState', 'no batch is running')
+            raise Refused(BAD_STATE, 'no batch is running')
         if k > self.k:
             self.drops.add('control_input', f'from the future: sample {k}')
             raise Refused('BadInvalidTimestamp',
@@ -124,6 +154,9 @@ class UnitStepper:
                 self.drops.add('control_input', f'duplicate: sample {k} already had its input')
             raise Refused('BadInvalidTimestamp',
                           f'sample {k} has passed (or has its input); the plant is at {self.k}')
+        if self.held_by_operator:  # proposed before the MPC saw the hold
+            self.drops.add('control_input', f'held by the operator: sample {k}')
+            raise Refused(BAD_STATE, f'held by the operator: sample {k}')
         u = np.asarray(u, dtype=float).ravel()
         status = INPUT_FRESH
         if u.shape != self.u_last.shape or not np.all(np.isfinite(u)):
@@ -138,16 +171,24 @@ class UnitStepper:
 
     def advance(self) -> Sample:
         """Integrate over sample k with the input taken for it (else the safe input,
-        HELD) and return sample k+1."""
-        u, status = self.u_fresh if self.u_fresh is not None else (self.safe(), INPUT_HELD)
-        if status != INPUT_FRESH:
-            self.held.append(self.k)
+        HELD; while an operator holds the unit, its safe input) and return sample k+1."""
+        if self.held_by_operator:
+            u, status = self.safe(), INPUT_OPERATOR_HOLD
+            self.operator_held.append(self.k)
+        else:
+            u, status = self.u_fresh if self.u_fresh is not None else (self.safe(),
+                                                                       INPUT_HELD)
+            if status != INPUT_FRESH:
+                self.held.append(self.k)
         self.u_last = u
         m = self.plant.step(u)
         self.k = int(m.k)
         self.u_fresh = None
-        if self.k >= self.K:
-            self.running = False
+        if self.k >= self.K:  # the batch's time is up: COMPLETING -> COMPLETE
+            self._go(self.phase.complete('plant', self.k, time.time()))
+            self._go(self.phase.done('plant', self.k, time.time()))
+        elif self.phase.state == State.RESTARTING:  # the MPC's inputs from this sample
+            self._go(self.phase.done('plant', self.k, time.time()))
         return self._sample(m, u, status)
 
     def end_detail(self) -> dict:
@@ -158,16 +199,42 @@ class UnitStepper:
                   'loop_latency_samples_ms': lat,
                   'missed_samples': self.missed, 'rejected_inputs': self.rejected_inputs,
                   'held_samples': self.held, 'late_inputs': self.late,
+                  'operator_held': self.operator_held,
+                  'phase_changes': self.phase.take_history(),
                   'dropped': self.drops.take(),
                   'truth': {key: np.asarray(v).tolist() for key, v in truth.items()
                             if key not in ('x', 'u')}}
         self._reset_counts()
         return jsonable(detail)
 
-    def abort(self, reason: str) -> dict:
-        """Stop the run holding the safe input (the learner runs the batch again)."""
+    def command(self, cmd: Command, who: str) -> tuple[str, dict] | None:
+        """An operator's HOLD, RESTART, STOP, ABORT or a RESET; Refused (BAD_STATE, the
+        machine's reason naming the state and what it allows) if the state does not
+        allow it. Returns the run's cut event (STOPPED / ABORTED, detail) or None."""
+        out = self.phase.command(cmd, who, self.k, time.time())
+        if isinstance(out, Refusal):
+            raise Refused(BAD_STATE, out.reason)
+        self._go(out)
+        if cmd == Command.HOLD:  # HOLDING -> HELD: the safe input from this sample on
+            self._go(self.phase.done('plant', self.k, time.time()))
+        if cmd in (Command.STOP, Command.ABORT):
+            return self._cut(who)
+        return None
+
+    def abort(self, who: str, reason: str) -> tuple[str, dict] | None:
+        """ABORT a run in progress (the server is stopping); None if none is."""
+        if not self.running:
+            return None
+        self._go(self.phase.command(Command.ABORT, who, self.k, time.time()))
+        return self._cut(who, reason)
+
+    def _cut(self, who: str, reason: str = '') -> tuple[str, dict]:
+        """STOPPING / ABORTING: the safe input is held and the run ends here."""
+        stopped = self.phase.state == State.STOPPING
         self.u_last = self.safe()
-        self.running = False
         self.u_fresh = None
+        self._go(self.phase.done('plant', self.k, time.time()))
+        detail = cut_detail(self.phase, stopped, who, self.k, reason, self.u_last,
+                            self.operator_held)
         self._reset_counts()
-        return {'reason': reason, 'safe_input': self.u_last.tolist()}
+        return ('STOPPED' if stopped else 'ABORTED'), detail
