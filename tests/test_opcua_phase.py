@@ -6,7 +6,9 @@ from __future__ import annotations
 
 import asyncio
 import time
+from pathlib import Path
 
+import pytest
 from asyncua import ua
 
 from mlmpc_core.answers import AnswerStatus
@@ -21,10 +23,6 @@ from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.plant_command import PlantCommander
 from support.faults import Campaign, Watcher, campaign_id, summary_entries
 from support.opcua_site import PlantServer, build_site, gateway_settings
-
-import pytest
-
-from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config' / 'reactor_m1.yaml'

@@ -77,8 +77,8 @@ class GatewayCommands:
         self.sequence.accept(who, request.sequence)
         login = None if cmd == Command.RESET else self._operator_login()
         try:
-            code, outputs = node.link.call(METHOD_OF[cmd], [ua.Variant(who, ua.VariantType.String)],
-                                           CALL_TIMEOUT_S, login)
+            code, outputs = node.link.call(
+                METHOD_OF[cmd], [ua.Variant(who, ua.VariantType.String)], CALL_TIMEOUT_S, login)
         except Exception as exc:  # noqa: BLE001  (the server went away meanwhile)
             code, outputs = 'BadTimeout', []
             reason = f'the plant server did not answer ({exc!r})'

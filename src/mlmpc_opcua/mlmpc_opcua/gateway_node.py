@@ -237,8 +237,9 @@ class GatewayNode(ManagedNode):
         response.batch, response.sample = self.batch, self.k
         response.missed_samples = 0  # the server counts them (the END event)
         response.rejected_measurements = 0
-        response.detail_json = json.dumps({'attempt': self.attempt, 'phase': self.phase_state, **{
-            k: v for k, v in self.health_values().items() if k not in ('batch', 'sample')}})
+        health = {k: v for k, v in self.health_values().items() if k not in ('batch', 'sample')}
+        response.detail_json = json.dumps({'attempt': self.attempt, 'phase': self.phase_state,
+                                           **health})
         return response
 
 
