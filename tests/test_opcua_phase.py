@@ -23,6 +23,7 @@ from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.plant_command import PlantCommander
 from support.faults import Campaign, Watcher, campaign_id, summary_entries
 from support.opcua_site import PlantServer, build_site, gateway_settings
+from test_phase_graph import _send  # a signed command as mlmpc-command sends it
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = ROOT / 'config' / 'reactor_m1.yaml'
@@ -93,20 +94,6 @@ def test_a_viewer_or_the_controller_holding_is_refused_and_the_state_refusal_nam
         assert reason == 'HOLD is not allowed in IDLE; IDLE allows: START'
 
 
-def _send(commander, command: str, timeout: float = 30.0):
-    def wait(future):
-        deadline = time.monotonic() + timeout
-        while not future.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        return future.result() if future.done() else None
-    deadline = time.monotonic() + timeout
-    while not commander.ready() and time.monotonic() < deadline:
-        time.sleep(0.05)
-    res = commander.send(command, 'tester', wait)
-    assert res is not None, f'no answer to {command}'
-    return res
-
-
 def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_samples(
         site, tmp_path):
     out = tmp_path / 'run'
@@ -122,11 +109,11 @@ def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_sample
                 commander = PlantCommander(watcher.node, CampaignAuth.from_files(
                     cid, str(out / 'campaign.key')))
                 watcher.at(cid, 1, 10, campaign=run)
-                answers = [_send(commander, 'RESTART'), _send(commander, 'HOLD')]
+                answers = [_send(watcher, commander, c) for c in ('RESTART', 'HOLD')]
                 watcher.wait_for(lambda s: s.campaign == cid and s.input_status ==
                                  Measurement.INPUT_OPERATOR_HOLD, 60.0, run)
                 time.sleep(2.0)  # a few held samples
-                answers.append(_send(commander, 'RESTART'))
+                answers.append(_send(watcher, commander, 'RESTART'))
                 code = run.wait(240)
             finally:
                 run.end()
@@ -147,12 +134,15 @@ def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_sample
     held_k = mark['samples']
     assert held_k and held_k == list(range(held_k[0], held_k[-1] + 1))
     assert hit['degraded'] is True and hit['missed_samples'] == 0
-    changes = [(c['before'], c['after'], c['command'], c['who']) for c in hit['phase_changes']]
-    assert changes == [
-        ('IDLE', 'RUNNING', 'START', 'learner'), ('RUNNING', 'HOLDING', 'HOLD', 'tester'),
-        ('HOLDING', 'HELD', None, 'plant'), ('HELD', 'RESTARTING', 'RESTART', 'tester'),
-        ('RESTARTING', 'RUNNING', None, 'plant'), ('RUNNING', 'COMPLETING', None, 'plant'),
-        ('COMPLETING', 'COMPLETE', None, 'plant')]
+    # the ROS plant's record of a held run: each state, and who moved it on (the plant
+    # itself where no command did)
+    changes = hit['phase_changes']
+    assert [changes[0]['before']] + [c['after'] for c in changes] == [
+        'IDLE', 'RUNNING', 'HOLDING', 'HELD', 'RESTARTING', 'RUNNING', 'COMPLETING', 'COMPLETE']
+    assert [c['command'] or c['who'] for c in changes] == [
+        'START', 'HOLD', 'plant', 'RESTART', 'plant', 'plant', 'plant']
+    assert changes[0]['who'] == 'learner' and \
+        {c['who'] for c in changes if c['command'] in ('HOLD', 'RESTART')} == {'tester'}
     assert entries[1]['degraded'] is False and 'phase_changes' not in entries[1]
     log = read_batch_log(out / 'batch_001.mcap')
     meas = sorted((m for _, _, m in log['topics'][names.MEASUREMENT]['messages']),
