@@ -102,7 +102,8 @@ class GatewayNode(ManagedNode):
     def health_values(self) -> dict:
         link = self.link
         return {'batch': self.batch, 'attempt': self.attempt, 'sample': self.k,
-                'running': self.running, 'dropped': self.drops.total(),
+                'running': self.running, 'phase': self.phase_state,
+                'dropped': self.drops.total(),
                 'refused_writes': self.refused_writes,
                 'connection': 'connected' if link and link.connected else 'disconnected',
                 'round_trip_ms': round(link.rtt_ms, 3) if link else float('nan'),
@@ -238,8 +239,7 @@ class GatewayNode(ManagedNode):
         response.missed_samples = 0  # the server counts them (the END event)
         response.rejected_measurements = 0
         health = {k: v for k, v in self.health_values().items() if k not in ('batch', 'sample')}
-        response.detail_json = json.dumps({'attempt': self.attempt, 'phase': self.phase_state,
-                                           **health})
+        response.detail_json = json.dumps({'attempt': self.attempt, **health})
         return response
 
 
