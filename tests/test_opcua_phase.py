@@ -1,7 +1,8 @@
 """The ISA-88 phase state on the OPC UA plant server: the unit's rule without a server; a
 real server process refusing a viewer's Hold (BadUserAccessDenied) and a command its state
-does not allow (BadInvalidState, naming the state); and an operator's HOLD then RESTART
-through the gateway on a 2-batch campaign, which completes with the held samples marked."""
+does not allow (BadInvalidState, naming the state); and through the gateway on a 2-batch
+campaign an operator's HOLD then RESTART (the batch completes, the held samples marked)
+and a STOP (the attempt set aside, the batch run again)."""
 from __future__ import annotations
 
 import asyncio
@@ -94,7 +95,7 @@ def test_a_viewer_or_the_controller_holding_is_refused_and_the_state_refusal_nam
         assert reason == 'HOLD is not allowed in IDLE; IDLE allows: START'
 
 
-def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_samples(
+def test_an_operators_hold_restart_and_stop_through_the_gateway_as_on_the_ros_plant(
         site, tmp_path):
     out = tmp_path / 'run'
     watcher = Watcher('opcua_phase_watcher')
@@ -114,21 +115,26 @@ def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_sample
                                  Measurement.INPUT_OPERATOR_HOLD, 60.0, run)
                 time.sleep(2.0)  # a few held samples
                 answers.append(_send(watcher, commander, 'RESTART'))
+                watcher.at(cid, 2, 10, campaign=run)
+                answers.append(_send(watcher, commander, 'STOP'))
                 code = run.wait(240)
             finally:
                 run.end()
     finally:
         watcher.close()
     assert code == 0, run.output
-    refused, held, restarted = answers
+    refused, held, restarted, stopped = answers
     assert (refused.status, refused.state) == (AnswerStatus.REFUSED, 'RUNNING')
     assert refused.reason == ('BadInvalidState: RESTART is not allowed in RUNNING; RUNNING '
                               'allows: HOLD, STOP, ABORT'), refused.reason
-    assert [(a.status, a.state_before, a.state) for a in (held, restarted)] == [
-        (AnswerStatus.ACCEPTED, 'RUNNING', 'HELD'),
-        (AnswerStatus.ACCEPTED, 'HELD', 'RESTARTING')], [held.reason, restarted.reason]
+    assert [(a.status, a.state_before, a.state) for a in (held, restarted, stopped)] == [
+        (AnswerStatus.ACCEPTED, 'RUNNING', 'HELD'), (AnswerStatus.ACCEPTED, 'HELD', 'RESTARTING'),
+        (AnswerStatus.ACCEPTED, 'RUNNING', 'STOPPED')], [a.reason for a in answers]
     entries = summary_entries(out)
-    assert [(e['batch'], e['attempt']) for e in entries] == [(1, 1), (2, 1)]
+    # batch 2's stopped attempt is set aside, never learned from; it ran again
+    assert [(e['batch'], e['attempt']) for e in entries] == [(1, 1), (2, 2)]
+    [cut] = [f for f in entries[1]['faults'] if f['kind'] == 'stopped_attempt']
+    assert cut['attempt'] == 1 and cut['reason'].startswith('stopped by tester'), cut
     hit = entries[0]
     [mark] = [f for f in hit['faults'] if f['kind'] == 'operator_hold']
     held_k = mark['samples']
@@ -143,7 +149,7 @@ def test_an_operator_hold_then_restart_through_the_gateway_marks_the_held_sample
         'START', 'HOLD', 'plant', 'RESTART', 'plant', 'plant', 'plant']
     assert changes[0]['who'] == 'learner' and \
         {c['who'] for c in changes if c['command'] in ('HOLD', 'RESTART')} == {'tester'}
-    assert entries[1]['degraded'] is False and 'phase_changes' not in entries[1]
+    assert entries[1]['degraded'] is False
     log = read_batch_log(out / 'batch_001.mcap')
     meas = sorted((m for _, _, m in log['topics'][names.MEASUREMENT]['messages']),
                   key=lambda m: m.sample)
