@@ -127,9 +127,10 @@ def test_an_operators_hold_restart_and_stop_through_the_gateway_as_on_the_ros_pl
     assert (refused.status, refused.state) == (AnswerStatus.REFUSED, 'RUNNING')
     assert refused.reason == ('BadInvalidState: RESTART is not allowed in RUNNING; RUNNING '
                               'allows: HOLD, STOP, ABORT'), refused.reason
-    assert [(a.status, a.state_before, a.state) for a in (held, restarted, stopped)] == [
-        (AnswerStatus.ACCEPTED, 'RUNNING', 'HELD'), (AnswerStatus.ACCEPTED, 'HELD', 'RESTARTING'),
-        (AnswerStatus.ACCEPTED, 'RUNNING', 'STOPPED')], [a.reason for a in answers]
+    assert {a.status for a in (held, restarted, stopped)} == {AnswerStatus.ACCEPTED}, \
+        [a.reason for a in answers]
+    assert [(a.state_before, a.state) for a in (held, restarted, stopped)] == [
+        ('RUNNING', 'HELD'), ('HELD', 'RESTARTING'), ('RUNNING', 'STOPPED')]
     entries = summary_entries(out)
     # batch 2's stopped attempt is set aside, never learned from; it ran again
     assert [(e['batch'], e['attempt']) for e in entries] == [(1, 1), (2, 2)]
