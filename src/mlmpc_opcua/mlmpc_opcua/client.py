@@ -106,6 +106,11 @@ NOT_NOW = frozenset({'BadNotConnected', 'BadTimeout', 'BadCommunicationError',
                      'BadTransactionPending'})
 
 
+def refused_because(code: str, reason: str) -> str:
+    """An answer's reason for a Bad status code and the server's reason (if it gave one)."""
+    return f'{code}: {reason}' if reason else code
+
+
 def answer_status(code: str) -> AnswerStatus:
     """The graph's answer status of an OPC UA status code's name."""
     if code == 'Good':

@@ -18,7 +18,7 @@ from asyncua import ua
 from mlmpc_core.phase import Command, CommandSequence, parse_command
 from mlmpc_core.sequence import start_rejection
 from mlmpc_interfaces.srv import PlantCommand
-from mlmpc_opcua.client import answer_status
+from mlmpc_opcua.client import answer_status, refused_because
 from mlmpc_opcua.tags import METHOD_OF
 from mlmpc_ros import names
 from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
@@ -89,4 +89,4 @@ class GatewayCommands:
             node.get_logger().info(f'{cmd.value} by {who} at batch {node.batch}: '
                                    f'{response.state_before} -> {response.state}')
             return answer(response, ACCEPTED)
-        return answer(response, status, f'{code}: {reason or cmd.value}')
+        return answer(response, status, refused_because(code, reason))

@@ -17,6 +17,7 @@ import threading
 from pathlib import Path
 
 import numpy as np
+from asyncua import ua
 from rosgraph_msgs.msg import Clock
 
 from mlmpc_core import health
@@ -24,9 +25,7 @@ from mlmpc_core.data import Measurement as CoreMeasurement
 from mlmpc_core.sequence import Drops
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, StartBatch
-from asyncua import ua
-
-from mlmpc_opcua.client import answer_status, credentials
+from mlmpc_opcua.client import answer_status, credentials, refused_because
 from mlmpc_opcua.gateway_commands import GatewayCommands
 from mlmpc_opcua.link import Link
 from mlmpc_opcua.join import SampleJoin
@@ -198,7 +197,7 @@ class GatewayNode(ManagedNode):
         except Exception as exc:  # noqa: BLE001  (the server went away meanwhile)
             code, outputs = 'BadTimeout', [False, f'the plant server did not answer ({exc!r})']
         status = answer_status(code)
-        reason = outputs[1] if len(outputs) > 1 and outputs[1] else code
+        reason = outputs[1] if len(outputs) > 1 else ''
         with self.lock:
             if status == ACCEPTED:
                 self.last_started = (self.batch, self.attempt)
@@ -206,7 +205,8 @@ class GatewayNode(ManagedNode):
                 self.batch, self.attempt, self.running = previous
         # a batch still in progress there, the server not reached: asked again until the
         # learner's plant_wait_s runs out; any other refusal is for good
-        return answer(response, status, '' if status == ACCEPTED else f'{code}: {reason}')
+        return answer(response, status,
+                      '' if status == ACCEPTED else refused_because(code, reason))
 
     def on_input(self, msg: ControlInput) -> None:
         if not self.active:
