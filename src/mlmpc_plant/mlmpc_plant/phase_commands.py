@@ -17,7 +17,7 @@ import json
 import time
 
 from mlmpc_core.phase import CUT, OPERATOR_HOLD, Change, Command, CommandSequence, \
-    PhaseMachine, Refusal, State, parse_command
+    PhaseMachine, Refusal, State, cut_detail, parse_command
 from mlmpc_core.sequence import start_rejection
 from mlmpc_interfaces.msg import BatchEvent, Measurement
 from mlmpc_ros.answer import ACCEPTED, REFUSED, RETRY_LATER, answer
@@ -99,11 +99,8 @@ class PhaseCommands:
         self.u_last = self._safe_input()
         self._stop()
         self._phase_step(self.phase.done)
-        verb = 'stopped' if stopping else 'aborted'
-        detail = {'reason': reason or f'{verb} by {who} at sample {self.k}',
-                  'state': self.phase.state.value, 'safe_input': self.u_last.tolist(),
-                  'operator_held': self.operator_held,
-                  'phase_changes': self.phase.take_history()}
+        detail = cut_detail(self.phase, stopping, who, self.k, reason, self.u_last,
+                            self.operator_held)
         self._event(BatchEvent.STOPPED if stopping else BatchEvent.ABORTED, json.dumps(detail))
         self._reset_counts()
 
