@@ -4,7 +4,7 @@ import pytest
 
 from mlmpc_core.faults import DEGRADING, Fault, FaultKind, degraded, run_faults
 from mlmpc_core.phase import COMMANDS, DONE, Change, Command, CommandSequence, PhaseMachine, \
-    Refusal, State, ordinary
+    Refusal, State
 
 S, C = State, Command
 # the table as ISA-88 draws it, written out once more to check COMMANDS against
@@ -107,11 +107,13 @@ def test_ordinary_runs_and_replayed_commands():
     m.command(C.START, 'learner', 0, 0.0)
     m.complete('plant', 60, 1.0)
     m.done('plant', 60, 1.0)
-    assert ordinary(m.take_history())
+    assert [(c['before'], c['after'], c['command']) for c in m.take_history()] == [
+        ('COMPLETE', 'IDLE', 'RESET'), ('IDLE', 'RUNNING', 'START'),
+        ('RUNNING', 'COMPLETING', None), ('COMPLETING', 'COMPLETE', None)]
     m.command(C.RESET, 'learner', 0, 0.0)
     m.command(C.START, 'learner', 0, 0.0)
     m.command(C.HOLD, 'alice', 5, 0.0)
-    assert not ordinary(m.take_history())
+    assert [c['command'] for c in m.take_history()] == ['RESET', 'START', 'HOLD']
     seq = CommandSequence()
     assert seq.rejection('alice', 5) == ''
     seq.accept('alice', 5)

@@ -109,7 +109,10 @@ def test_hold_then_restart_completes_and_marks_the_held_samples(watcher, tmp_pat
         ('RESTARTING', 'RUNNING', None, 'plant'), ('RUNNING', 'COMPLETING', None, 'plant'),
         ('COMPLETING', 'COMPLETE', None, 'plant')]
     assert hit['phase_changes'][1]['sample'] == held_k[0]
-    assert entries[1]['degraded'] is False and 'phase_changes' not in entries[1]
+    assert entries[1]['degraded'] is False
+    # the summary has every change of an ordinary run too
+    assert [(c['after'], c['who']) for c in entries[1]['phase_changes']][-3:] == [
+        ('RUNNING', 'learner'), ('COMPLETING', 'plant'), ('COMPLETE', 'plant')]
 
     cfg = load_config(out / 'config.yaml')
     log = read_batch_log(out / 'batch_001.mcap')

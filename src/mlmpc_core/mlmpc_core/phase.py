@@ -149,16 +149,6 @@ def cut_detail(phase: PhaseMachine, stopped: bool, who: str, sample: int, reason
             'operator_held': list(operator_held), 'phase_changes': phase.take_history()}
 
 
-# the changes of a run that went its ordinary way; a summary entry lists the changes only
-# when the run left it (they are always in the batch's log)
-ORDINARY = ((S.COMPLETE, S.IDLE), (S.IDLE, S.RUNNING), (S.RUNNING, S.COMPLETING),
-            (S.COMPLETING, S.COMPLETE))
-
-
-def ordinary(changes: list[dict]) -> bool:
-    return all((State(c['before']), State(c['after'])) in ORDINARY for c in changes)
-
-
 class CommandSequence:
     """Each sender's commands in increasing `sequence`: a copy played back is refused."""
 

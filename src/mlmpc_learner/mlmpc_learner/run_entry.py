@@ -3,7 +3,6 @@ fault (mlmpc_core.faults), the keys and order of summary.json."""
 from __future__ import annotations
 
 from mlmpc_core.faults import Fault, degraded, run_faults
-from mlmpc_core.phase import ordinary
 from mlmpc_core.sequence import merge_counts
 from mlmpc_learner.log_tools import UNRECORDED
 
@@ -20,8 +19,6 @@ def run_extra(attempt: int, end: dict, report: dict, learner_drops: dict, result
     faults = run_faults(heard, end.get('held_samples', []), end.get('late_inputs', []),
                         [k for k, r in enumerate(results) if r.status == UNRECORDED],
                         report.get('joined_at'), dropped, end.get('operator_held', []))
-    changes = end.get('phase_changes', [])
-    phase = {} if ordinary(changes) else {'phase_changes': changes}
     return {'loop_latency_ms': end.get('loop_latency_ms'),
             'missed_samples': end.get('missed_samples', 0),
             'rejected_inputs': end.get('rejected_inputs', 0),
@@ -30,4 +27,6 @@ def run_extra(attempt: int, end: dict, report: dict, learner_drops: dict, result
             'log': log_name, 'attempt': attempt,
             'faults': [f.to_json() for f in faults],
             'degraded': degraded(faults, run_started_wall),
-            'dropped': merge_counts(*dropped.values()), **phase}
+            'dropped': merge_counts(*dropped.values()),
+            # every change of the phase state in the run: time, sample, command, who
+            'phase_changes': end.get('phase_changes', [])}
