@@ -3,6 +3,7 @@ LocalCluster (2 workers on 127.0.0.1) through `python -m mlmpc_studies.cli`, res
 failed cell and --retry-failed, the store read back with DuckDB, a small tuning run
 resumed. ROS-free; cells are short (2 batches of 100 samples)."""
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -162,6 +163,25 @@ def test_a_cell_gives_what_run_campaign_offline_gives(ran, tmp_path):
         for name, value in flatten(entry).items():
             if not name.startswith(TIMING):
                 assert row[name] == value, name
+
+
+def test_a_graph_cell_gives_the_offline_cells_numbers(tmp_path):
+    """mode: graph: the cell's campaign through the node graph (its own ROS domain) is
+    stored like an offline cell, with the numbers of the same cell run offline."""
+    sets = {**SMALL, 'plant.batch_minutes': 8, 'learner.method': 'm1'}
+    rows = {}
+    for mode in ('graph', 'offline'):
+        path = write_study(tmp_path, {'set': sets, 'mode': mode, 'axes': {'seed': [3]}},
+                           name=f'{mode}.yaml')
+        cli('run', path, '--out', tmp_path / mode, '--workers', 1)
+        rows[mode] = stored_rows(tmp_path / mode)
+    [cell] = {r['cell'] for r in rows['graph']}
+    assert (tmp_path / 'graph' / 'cells' / cell / 'batch_002.mcap').is_file()  # the graph ran
+    assert [r['batch'] for r in rows['graph']] == [r['batch'] for r in rows['offline']] == [1, 2]
+    for g, o in zip(rows['graph'], rows['offline']):
+        assert g['cell'] != o['cell']  # the mode is part of the key
+        assert math.isclose(g['error_norm'], o['error_norm'], rel_tol=1e-9), (g, o)
+        assert g['missed_samples'] == 0 and g['seed'] == o['seed'] == 3
 
 
 def test_query_and_report_commands(ran):

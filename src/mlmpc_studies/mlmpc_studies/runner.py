@@ -57,20 +57,20 @@ def cell_spec(study: Study, cell, out) -> dict:
 
 
 def _run_graph(cfg, cell_dir: Path) -> list[dict]:
-    """mode: graph: the node graph in a ROS domain of its own (run_campaign.py)."""
+    """mode: graph: the node graph in a ROS domain of its own (mlmpc-campaign, the
+    installed command: a worker needs the built workspace, not a checkout)."""
     import yaml
     from domain_coordinator import domain_id
-    root = Path(os.environ.get('MLMPC_ROOT', Path(__file__).resolve().parents[3]))
     config = cell_dir.parent / f'.{cell_dir.name}.yaml'
     config.write_text(yaml.safe_dump(cfg.to_dict(), sort_keys=False))
     with domain_id() as domain:
         env = {**os.environ, 'ROS_DOMAIN_ID': str(domain)}
-        proc = subprocess.run([sys.executable, str(root / 'scripts' / 'run_campaign.py'),
+        proc = subprocess.run([sys.executable, '-m', 'mlmpc_cli.campaign',
                                '--config', str(config), '--force', '--out', str(cell_dir)],
                               env=env, capture_output=True, text=True)
     config.unlink()
     if proc.returncode != 0:
-        raise RuntimeError(f'run_campaign.py exit {proc.returncode}: {proc.stderr[-2000:]}')
+        raise RuntimeError(f'mlmpc-campaign exit {proc.returncode}: {proc.stderr[-2000:]}')
     return json.loads((cell_dir / 'summary.json').read_text())['batches']
 
 
