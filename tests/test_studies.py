@@ -30,12 +30,8 @@ def write_study(folder: Path, doc: dict, name='study.yaml') -> Path:
 
 
 def cli(*args, check=True):
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(ROOT / 'src' / 'mlmpc_studies'), str(ROOT / 'src' / 'mlmpc_core'),
-         env.get('PYTHONPATH', '')])
     proc = subprocess.run([sys.executable, '-m', 'mlmpc_studies.cli', *map(str, args)],
-                          env=env, capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=600)
     if check and proc.returncode != 0:
         raise AssertionError(f'exit {proc.returncode}: {proc.stdout}\n{proc.stderr}')
     return proc

@@ -26,11 +26,8 @@ def free_port() -> int:
 
 
 def dask_env() -> dict:
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join(
-        [str(ROOT / 'src' / 'mlmpc_studies'), str(ROOT / 'src' / 'mlmpc_core'),
-         env.get('PYTHONPATH', '')])
-    return env
+    """The commands' environment: the built workspace's packages (scripts/env.sh)."""
+    return dict(os.environ)
 
 
 class Cluster:
