@@ -21,7 +21,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy import signal
 
 from .. import lpv as _lpv
 from ..case_study import case_of
@@ -60,6 +59,7 @@ def zero_phase_lowpass(x, order: int, cutoff: float) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     if cutoff >= 1.0:
         return x.copy()
+    from scipy import signal  # imported here: a campaign that never filters skips its import
     b, a = signal.butter(int(order), float(cutoff))
     padlen = min(3 * max(len(a), len(b)), x.size - 1)
     return signal.filtfilt(b, a, x, padlen=padlen)

@@ -14,14 +14,11 @@ import math
 import numpy as np
 
 from ...data import Measurement
-from ...lapack_radau import LapackRadau
 from ...plants.guards import check_next_sample, check_start, check_truth_batch, \
     one_finite_input
 from ...plants.zoh import zoh_step
 
 KELVIN = 273.15
-# the same integrator, its linear algebra called straight on LAPACK (same numbers)
-ODE_SOLVERS = {'Radau': LapackRadau}
 
 
 def _rate_constant(T, p):
@@ -38,6 +35,21 @@ def reactor_rhs(t, x, u, theta, p: dict) -> np.ndarray:
     T, CA = x[0], x[1]
     rate = _rate_constant(T, p) * CA * CA  # mol/(l min)
     return np.array([-theta * (T - u) - p.dHV_MCp * rate, -rate])
+
+
+def reactor_stages(u, theta, p):
+    """(ts, X) -> reactor_rhs at each row of X, as one (rows, 2) array: the same operations
+    on Python floats (exact as numpy's) with numpy's exp, in fewer calls."""
+    k0, E_R, h = p.k0, p.E_R, p.dHV_MCp
+    exp = np.exp
+
+    def stages(ts, X):
+        rows = []
+        for T, CA in X.tolist():
+            rate = float(k0 * exp(-E_R / (T + KELVIN))) * CA * CA
+            rows.append((-theta * (T - u) - h * rate, -rate))
+        return np.array(rows)
+    return stages
 
 
 def reactor_jacobian(t, x, u, theta, p: dict) -> np.ndarray:
@@ -121,8 +133,9 @@ class ReactorPlant:
         tj = one_finite_input(u, 'reactor input')
         x_next = zoh_step(reactor_rhs, reactor_jacobian, self._x_true[self.k], self.dt,
                           (tj, self.theta, self.p),
-                          method=ODE_SOLVERS.get(self.method, self.method), rtol=self.p.rtol,
-                          atol=self.p.atol, where=f'batch {self.batch} sample {self.k}')
+                          method=self.method, rtol=self.p.rtol,
+                          atol=self.p.atol, where=f'batch {self.batch} sample {self.k}',
+                          stages=reactor_stages(tj, self.theta, self.p))
         self._u[self.k] = tj
         self.k += 1
         self._x_true[self.k] = x_next
