@@ -76,9 +76,9 @@ def _predict_factor(h_abs, h_abs_old, error_norm, error_norm_old):
         multiplier = 1
     else:
         multiplier = h_abs / h_abs_old * (error_norm_old / error_norm) ** 0.25
-    with np.errstate(divide='ignore'):
-        factor = min(1, multiplier) * error_norm ** -0.25
-    return factor
+    if error_norm == 0:  # numpy's 0.0 ** -0.25, without its errstate
+        return math.inf
+    return min(1, multiplier) * error_norm ** -0.25
 
 
 class RadauFailed(RuntimeError):
@@ -92,7 +92,10 @@ def _collocation(fun, stages, t, y, h, Z0, scale, tol, LU_real, LU_complex):
     W = TI.dot(Z0)
     Z = Z0
     F = np.empty((3, n))
-    ch = h * C
+    ts = t + h * C  # t + ch[i] as scipy adds them, once
+    root_size = (3 * n) ** 0.5
+    lu_r, piv_r = LU_real
+    lu_c, piv_c = LU_complex
     dW_norm_old = None
     dW = np.empty_like(W)
     converged = False
@@ -100,19 +103,22 @@ def _collocation(fun, stages, t, y, h, Z0, scale, tol, LU_real, LU_complex):
     for k in range(NEWTON_MAXITER):
         if stages is None:
             for i in range(3):
-                F[i] = fun(t + ch[i], y + Z[i])
-        else:  # row i of t + ch and y + Z: the same numbers as fun's arguments
-            F = stages(t + ch, y + Z)
+                F[i] = fun(ts[i], y + Z[i])
+        else:  # row i of ts and y + Z: the same numbers as fun's arguments
+            F = stages(ts, y + Z)
         if not np.isfinite(F).all():
             break
         f_real = F.T.dot(TI_REAL) - M_real * W[0]
         f_complex = F.T.dot(TI_COMPLEX) - M_complex * (W[1] + 1j * W[2])
-        dW_real = _solve_lu(LU_real, f_real)
-        dW_complex = _solve_lu(LU_complex, f_complex)
+        dW_real, info_r = _getrs_r(lu_r, piv_r, f_real, overwrite_b=True)
+        dW_complex, info_c = _getrs_c(lu_c, piv_c, f_complex, overwrite_b=True)
+        if info_r != 0 or info_c != 0:
+            raise ValueError('illegal value in an argument of getrs')
         dW[0] = dW_real
         dW[1] = dW_complex.real
         dW[2] = dW_complex.imag
-        dW_norm = _norm(dW / scale)
+        scaled = (dW / scale).ravel()
+        dW_norm = math.sqrt(scaled.dot(scaled)) / root_size  # _norm, inlined
         if dW_norm_old is not None:
             rate = dW_norm / dW_norm_old
         if (rate is not None and (rate >= 1 or
@@ -171,6 +177,8 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
     n = y.size
     if n == 0 or t == t_bound:
         return y
+    if stages is not None:  # one row: the same numbers as fun, in fewer calls
+        fun = lambda t, x: stages(None, x[None])[0]  # noqa: E731
     f = fun(t, y)
     # the solver's state between steps: the proposed step, the last one, its error
     next_h = _initial_step(fun, t, y, t_bound, f, rtol, atol)
