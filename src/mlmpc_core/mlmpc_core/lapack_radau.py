@@ -43,6 +43,7 @@ MIN_FACTOR = 0.2
 MAX_FACTOR = 10
 EPS = np.finfo(float).eps
 
+_all = np.logical_and.reduce  # ndarray.all without its Python wrapper
 _real = np.zeros((1, 1))
 _getrf_r, _getrs_r = get_lapack_funcs(('getrf', 'getrs'), (_real,))
 _getrf_c, _getrs_c = get_lapack_funcs(('getrf', 'getrs'), (_real.astype(complex),))
@@ -106,7 +107,7 @@ def _collocation(fun, stages, t, y, h, Z0, scale, tol, LU_real, LU_complex):
                 F[i] = fun(ts[i], y + Z[i])
         else:  # row i of ts and y + Z: the same numbers as fun's arguments
             F = stages(ts, y + Z)
-        if not np.isfinite(F).all():
+        if not _all(np.isfinite(F), axis=None):
             break
         f_real = F.T.dot(TI_REAL) - M_real * W[0]
         f_complex = F.T.dot(TI_COMPLEX) - M_complex * (W[1] + 1j * W[2])
