@@ -4,11 +4,12 @@
 `radau_zoh(fun, jac, y0, dt, rtol, atol)` give the same state, bit for bit: this is scipy
 1.17's Radau step by step (initial step, simplified Newton on the collocation system, error
 estimate, step-size control, Jacobian reuse), with the same numpy / BLAS / LAPACK calls on
-arrays of the same shapes. What it leaves out is Python around those numbers: solve_ivp's
-set-up and result, the solver object, three layers of wrapped right-hand sides, the dense
-output object, and scipy.linalg's lu_factor / lu_solve wrappers around getrf / getrs.
-Each sample integrates a plant with samples of hundreds per batch, so that Python was most
-of a campaign's time.
+arrays of the same shapes; scalar arithmetic is on Python floats (IEEE, the same results).
+What it leaves out is the Python around those numbers: solve_ivp's set-up and result, the
+solver object, three layers of wrapped right-hand sides, the dense output object, and
+scipy.linalg's lu_factor / lu_solve wrappers around getrf / getrs. For a plant of a few
+states, integrated sample by sample, that Python was most of a campaign's time.
+tests/test_lapack_radau.py holds it to solve_ivp (a newer scipy's Radau included).
 """
 from __future__ import annotations
 
@@ -165,6 +166,8 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
     given, returns the (3, n) array of fun(ts[i], Y[i]) in one call."""
     t = 0.0
     t_bound = float(dt)
+    if not t_bound >= 0.0:  # forwards only: a sample's dt
+        raise ValueError(f'dt must be >= 0, got {dt!r}')
     y = np.asarray(y0).astype(float, copy=False)
     if y.ndim != 1:
         raise ValueError('`y0` must be 1-dimensional.')
