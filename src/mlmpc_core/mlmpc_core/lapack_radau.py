@@ -45,6 +45,7 @@ MAX_FACTOR = 10
 EPS = np.finfo(float).eps
 
 _all = np.logical_and.reduce  # ndarray.all without its Python wrapper
+_IDENTITY = {}  # n -> np.identity(n), read only
 _real = np.zeros((1, 1))
 _getrf_r, _getrs_r = get_lapack_funcs(('getrf', 'getrs'), (_real,))
 _getrf_c, _getrs_c = get_lapack_funcs(('getrf', 'getrs'), (_real.astype(complex),))
@@ -171,11 +172,12 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
     y = np.asarray(y0).astype(float, copy=False)
     if y.ndim != 1:
         raise ValueError('`y0` must be 1-dimensional.')
-    if not np.isfinite(y).all():
+    if not _all(np.isfinite(y)):
         raise ValueError('All components of the initial state `y0` must be finite.')
     if rtol < 100 * EPS:
         rtol = max(rtol, 100 * EPS)
-    atol = np.asarray(atol)
+    if not isinstance(atol, float):  # a float adds as numpy's 0-d array does
+        atol = np.asarray(atol)
     if np.any(atol < 0):
         raise ValueError('`atol` must be positive.')
     n = y.size
@@ -191,7 +193,9 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
     J = np.asarray(jac(t, y), dtype=float)
     if J.shape != (n, n):
         raise ValueError(f'`jac` is expected to have shape {(n, n)}, but has {J.shape}.')
-    I = np.identity(n)
+    I = _IDENTITY.get(n)
+    if I is None:
+        I = _IDENTITY[n] = np.identity(n)
     current_jac = True
     LU_real = LU_complex = None
     Q = y_old = t_old = dense_h = None  # the dense output of the last step
@@ -211,7 +215,7 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
             if t_new - t_bound > 0:
                 t_new = t_bound
             h = t_new - t
-            h_abs = np.abs(h)
+            h_abs = abs(h)
             if Q is None:
                 Z0 = np.zeros((3, n))
             else:
@@ -220,7 +224,8 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
                 yd = np.dot(Q, np.array([x, x2, x2 * x]))
                 yd += y_old[:, None]
                 Z0 = yd.T - y
-            scale = atol + np.abs(y) * rtol
+            abs_y = np.abs(y)
+            scale = atol + abs_y * rtol
             converged = False
             while not converged:
                 if LU_real is None or LU_complex is None:
@@ -241,7 +246,7 @@ def radau_zoh(fun, jac, y0, dt: float, rtol: float, atol: float,
             y_new = y + Z[-1]
             ZE = Z.T.dot(E) / h
             error = _solve_lu(LU_real, f + ZE)
-            scale = atol + np.maximum(np.abs(y), np.abs(y_new)) * rtol
+            scale = atol + np.maximum(abs_y, np.abs(y_new)) * rtol
             error_norm = _norm(error / scale)
             safety = 0.9 * (2 * NEWTON_MAXITER + 1) / (2 * NEWTON_MAXITER + n_iter)
             if rejected and error_norm > 1:
