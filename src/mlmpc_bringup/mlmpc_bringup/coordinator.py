@@ -14,7 +14,8 @@ the coordinator says so on /campaign/events (ABORTED, signed), the learner abort
 attempt and the batch runs again once the host's nodes are back. Killed, it leaves the
 nodes alive and idle: its beats carry its host timeout, and a learner that hears none for
 that long begins no new run. Started again with `--resume` it goes on with the same
-folder.
+folder (site_units.resumed: a fleet's units complete by then are followed to the end, not
+run again).
 """
 from __future__ import annotations
 
@@ -70,14 +71,6 @@ class _Summary:
     def write(self, **more) -> None:
         self.doc.update(more, batches=[self.entries[b] for b in sorted(self.entries)])
         write_json(self.path, self.doc)
-
-
-def finished(out_dir) -> bool:
-    """The coordinator's folder holds a campaign it saw to the end (the nodes shut down)."""
-    try:
-        return 'done' in json.loads((out_dir / SUMMARY).read_text())
-    except (OSError, ValueError):
-        return False
 
 
 def _cut(node, followers: dict, host: str, units: list[str], reason: str, notify) -> None:

@@ -12,7 +12,6 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 from mlmpc_bringup.run_folder import RunFolderError, plan_run, prepare
@@ -169,28 +168,25 @@ def run_coordinator(ap, args, deployment) -> int:
         ap.error('--host-timeout must be > 0')
     if graph_missing():
         return 2
-    from mlmpc_bringup.coordinator import coordinate, finished
-    from mlmpc_bringup.site_units import fleet_units, single_unit
+    from mlmpc_bringup.coordinator import coordinate
+    from mlmpc_bringup.site_units import fleet_units, resumed, single_unit
     out = Path(args.out).resolve()
     try:
         if deployment.fleet is not None:
-            if args.resume:
-                ap.error('--resume does not go with a fleet across hosts')
             units = fleet_units(deployment, args.config, args.set, out, args.key_file,
-                                force=args.force, rejoin=False)
+                                force=args.force, rejoin=False, resume=args.resume)
         else:
             given = None if args.resume and not args.config and not args.set \
                 else load_config(args.config, args.set)
             plan = plan_run(out, given, resume=args.resume, force=args.force)
-            if plan.mode == 'complete':
-                if finished(plan.out_dir):
-                    print(f'the campaign in {plan.out_dir} is already complete; nothing to do')
-                    return 0
-                plan = replace(plan, mode='resume')  # every entry heard, nodes not shut down
-            units = [single_unit(plan, args.key_file)]
+            plans = resumed({'': plan}) if args.resume else {'': plan}
+            units = None if plans is None else [single_unit(plans[''], args.key_file)]
     except (ConfigError, RunFolderError) as exc:
         print(f'error: {exc}', file=sys.stderr)
         return 2
+    if units is None:
+        print(f'the campaign in {out} was seen to its end already; nothing to do')
+        return 0
 
     def progress(unit, batch, n_batches, entry):
         print_progress(batch, n_batches, entry, prefix=f'{unit}  ' if unit else '')
