@@ -342,20 +342,47 @@ FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
 @pytest.mark.parametrize('site', [str(FLEET_ON_HOSTS)], indirect=True)
 def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
     """Two units, two to a container: the plants' container on the field host's agent,
-    the MPCs' on the control host's, the learners' on the historian's; each unit equals
-    its own offline campaign to 1e-9 and has its own folder on the learner's host and
-    on the coordinator's."""
-    _start_site(site)
+    the MPCs' on the control host's, the learners' on the historian's. The coordinator
+    SIGKILLed once a unit's batch 1 is in its summary: both learners go idle;
+    `--coordinate --resume` on its folder sees every unit to its end, none run past it or
+    again: each unit equals its own offline campaign to 1e-9, in its own folder on the
+    learner's host and on the coordinator's, and every agent and node ends."""
+    sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
+    for host in site.deployment.hosts:
+        site.agent(host, *sets)
+    site.coordinator('--host-timeout', '1', *_sets(sets))
+    plans = plan_fleet(None, ['batches=3', *SHORT, *sets], 2, seed=0)
+    heard = [site.folder('coordinator') / p.name / 'summary.json' for p in plans]
+    site.wait_for("a unit's batch 1 in the coordinator's summary", lambda: any(
+        s.is_file() and json.loads(s.read_text())['batches'] for s in heard))
+    killed = site.procs.pop('coordinator')  # its -9 is not a failure of the site
+    killed.send_signal(signal.SIGKILL)
+    killed.wait(10)
+    learners = site.folder('historian') / 'logs' / 'learner_1.log'
+
+    def idle(unit: str) -> bool:  # its learner's word, in the container's log
+        return any('no new run until one is heard' in line and f'{unit}.learner' in line
+                   for line in learners.read_text(errors='replace').splitlines())
+    site.wait_for('both learners idle', lambda: all(idle(p.name) for p in plans), 60)
+    for host in site.deployment.hosts:
+        assert site.procs[host].poll() is None, site.output(host)
+        assert all(pid_alive(p) for p in site.pids(host).values()), host
+    site.coordinator('--resume')
     assert site.wait('coordinator') == 0, site.output('coordinator')
     for host, (role,) in site.deployment.hosts.items():
         assert site.wait(host, 30) == 0, site.output(host)
         assert sorted(p.stem for p in (site.folder(host) / 'logs').glob('*.log')) == \
             [f'{role}_1'], host
-    plans = plan_fleet(None, ['batches=3', *SHORT], 2, seed=0)
-    for p in plans:
+        assert json.loads((site.folder(host) / 'logs' / 'pids.json').read_text()) == {}
+    for p, summary in zip(plans, heard):
         offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
-        _same_numbers(summary_entries(site.folder('historian') / p.name), offline)
-        _same_numbers(summary_entries(site.folder('coordinator') / p.name), offline)
+        unit = site.folder('historian') / p.name
+        _same_numbers(summary_entries(unit), offline)
+        assert [e['attempt'] for e in summary_entries(unit)] == [1, 1, 1]  # none again
+        assert sorted(f.name for f in unit.glob('batch_*')) == \
+            [f'batch_00{b}.mcap' for b in (1, 2, 3)]  # none past its end, none cut
+        _same_numbers(summary_entries(summary.parent), offline)
+        assert 'done' in json.loads(summary.read_text())
 
 
 def test_a_node_killed_under_its_agent_is_restarted_by_it(site, tmp_path):
