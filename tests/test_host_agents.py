@@ -165,10 +165,10 @@ def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
             assert math.isclose(e[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, e, o)
 
 
-def _start_site(site: Site, *sets: str) -> None:
+def _start_site(site: Site, *sets: str, host_timeout: str | None = None) -> None:
     for host in site.deployment.hosts:
         site.agent(host, *sets)
-    site.coordinator(*_sets(sets))
+    site.coordinator(*(('--host-timeout', host_timeout) if host_timeout else ()), *_sets(sets))
 
 
 def _in_batch_2(site: Site) -> None:
@@ -178,6 +178,25 @@ def _in_batch_2(site: Site) -> None:
     site.wait_for('batch 2 started', lambda: plant_log.is_file() and 'RESET by learner at '
                   'batch 1 ' in plant_log.read_text(errors='replace'))
     time.sleep(0.5)
+
+
+def _kill_coordinator(site: Site) -> None:  # SIGKILL: its -9 is no failure of the site
+    killed = site.procs.pop('coordinator')
+    killed.send_signal(signal.SIGKILL)
+    killed.wait(10)
+
+
+def _resume_to_the_end(site: Site) -> None:
+    """Every agent and node alive (idle) without the coordinator; `--coordinate --resume`
+    sees the campaign to its end, and every agent and node ends."""
+    for host in site.deployment.hosts:
+        assert site.procs[host].poll() is None, site.output(host)
+        assert all(pid_alive(p) for p in site.pids(host).values()), host
+    site.coordinator('--resume')
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    for host in site.deployment.hosts:
+        assert site.wait(host, 30) == 0, site.output(host)
+        assert site.pids(host) == {}, host
 
 
 # --- the campaign ---------------------------------------------------------------------
@@ -235,9 +254,7 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     the campaign completes, the cut batch is recorded with its faults, and every batch,
     the one run again too, has the offline loop's numbers."""
     sets = ('plant.batch_minutes=80.0',)  # whole batches: the kill lands mid-batch
-    for host in site.deployment.hosts:
-        site.agent(host, *sets)
-    site.coordinator('--host-timeout', '3', *_sets(sets))
+    _start_site(site, *sets, host_timeout='3')
     _in_batch_2(site)
     [mpc] = site.pids('control').values()
     site.procs['control'].send_signal(signal.SIGKILL)
@@ -293,15 +310,11 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     sees the campaign to its end and shuts every node down: the summary from the graph's
     events has every batch, with the numbers of the offline loop."""
     sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
-    for host in site.deployment.hosts:
-        site.agent(host, *sets)
-    site.coordinator('--host-timeout', '1', *_sets(sets))
+    _start_site(site, *sets, host_timeout='1')
     summary = site.folder('coordinator') / 'summary.json'
     site.wait_for('batch 1 in the coordinator\'s summary',
                   lambda: summary.is_file() and json.loads(summary.read_text())['batches'])
-    killed = site.procs.pop('coordinator')  # its -9 is not a failure of the site
-    killed.send_signal(signal.SIGKILL)
-    killed.wait(10)
+    _kill_coordinator(site)
     historian = site.folder('historian')
     at_kill = len(summary_entries(historian))
     learner_log = historian / 'logs' / 'learner.log'
@@ -312,13 +325,7 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     time.sleep(3.0)
     assert len(summary_entries(historian)) == idle
     assert not (historian / f'batch_00{idle + 1}.mcap.tmp').exists()  # none begun
-    for host in site.deployment.hosts:
-        assert site.procs[host].poll() is None, site.output(host)
-        assert all(pid_alive(p) for p in site.pids(host).values()), host
-    site.coordinator('--resume')
-    assert site.wait('coordinator') == 0, site.output('coordinator')
-    for host in site.deployment.hosts:
-        assert site.wait(host, 30) == 0, site.output(host)
+    _resume_to_the_end(site)
     offline = _offline(tmp_path, *sets)
     _same_numbers(summary_entries(site.folder('coordinator')), offline)
     _same_numbers(summary_entries(historian), offline)
@@ -341,46 +348,32 @@ FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
 
 @pytest.mark.parametrize('site', [str(FLEET_ON_HOSTS)], indirect=True)
 def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
-    """Two units, two to a container: the plants' container on the field host's agent,
-    the MPCs' on the control host's, the learners' on the historian's. The coordinator
-    SIGKILLed once a unit's batch 1 is in its summary: both learners go idle;
-    `--coordinate --resume` on its folder sees every unit to its end, none run past it or
-    again: each unit equals its own offline campaign to 1e-9, in its own folder on the
-    learner's host and on the coordinator's, and every agent and node ends."""
+    """Two units, one container per role and host. The coordinator SIGKILLed once a
+    unit's batch 1 is in its summary: both learners go idle; `--coordinate --resume` sees
+    every unit to its end, none run past it or again: each equals its own offline campaign
+    to 1e-9 in its folders on the learner's and the coordinator's host; every agent ends."""
     sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
-    for host in site.deployment.hosts:
-        site.agent(host, *sets)
-    site.coordinator('--host-timeout', '1', *_sets(sets))
+    _start_site(site, *sets, host_timeout='1')
     plans = plan_fleet(None, ['batches=3', *SHORT, *sets], 2, seed=0)
     heard = [site.folder('coordinator') / p.name / 'summary.json' for p in plans]
     site.wait_for("a unit's batch 1 in the coordinator's summary", lambda: any(
         s.is_file() and json.loads(s.read_text())['batches'] for s in heard))
-    killed = site.procs.pop('coordinator')  # its -9 is not a failure of the site
-    killed.send_signal(signal.SIGKILL)
-    killed.wait(10)
-    learners = site.folder('historian') / 'logs' / 'learner_1.log'
-
-    def idle(unit: str) -> bool:  # its learner's word, in the container's log
-        return any('no new run until one is heard' in line and f'{unit}.learner' in line
-                   for line in learners.read_text(errors='replace').splitlines())
-    site.wait_for('both learners idle', lambda: all(idle(p.name) for p in plans), 60)
-    for host in site.deployment.hosts:
-        assert site.procs[host].poll() is None, site.output(host)
-        assert all(pid_alive(p) for p in site.pids(host).values()), host
-    site.coordinator('--resume')
-    assert site.wait('coordinator') == 0, site.output('coordinator')
+    _kill_coordinator(site)
+    log = site.folder('historian') / 'logs' / 'learner_1.log'  # both learners' container
+    site.wait_for('both learners idle', lambda: all(
+        f'[{p.name}.learner]: no beat of the coordinator' in log.read_text(errors='replace')
+        for p in plans), 60)
+    _resume_to_the_end(site)
     for host, (role,) in site.deployment.hosts.items():
-        assert site.wait(host, 30) == 0, site.output(host)
         assert sorted(p.stem for p in (site.folder(host) / 'logs').glob('*.log')) == \
             [f'{role}_1'], host
-        assert json.loads((site.folder(host) / 'logs' / 'pids.json').read_text()) == {}
     for p, summary in zip(plans, heard):
         offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
         unit = site.folder('historian') / p.name
         _same_numbers(summary_entries(unit), offline)
         assert [e['attempt'] for e in summary_entries(unit)] == [1, 1, 1]  # none again
         assert sorted(f.name for f in unit.glob('batch_*')) == \
-            [f'batch_00{b}.mcap' for b in (1, 2, 3)]  # none past its end, none cut
+            [f'batch_00{b}.mcap' for b in (1, 2, 3)]  # none cut, none past its end
         _same_numbers(summary_entries(summary.parent), offline)
         assert 'done' in json.loads(summary.read_text())
 
