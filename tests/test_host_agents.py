@@ -187,8 +187,7 @@ def _kill_coordinator(site: Site) -> None:  # SIGKILL: its -9 is no failure of t
 
 
 def _resume_to_the_end(site: Site) -> None:
-    """Every agent and node alive (idle) without the coordinator; `--coordinate --resume`
-    sees the campaign to its end, and every agent and node ends."""
+    """Agents and nodes live on, idle; `--coordinate --resume` ends it, and them."""
     for host in site.deployment.hosts:
         assert site.procs[host].poll() is None, site.output(host)
         assert all(pid_alive(p) for p in site.pids(host).values()), host
@@ -346,34 +345,35 @@ def test_a_stop_signal_ends_the_agents_nodes_cleanly(site):
 FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
 
 
-@pytest.mark.parametrize('site', [str(FLEET_ON_HOSTS)], indirect=True)
 def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
-    """Two units, one container per role and host. The coordinator SIGKILLed once a
-    unit's batch 1 is in its summary: both learners go idle; `--coordinate --resume` sees
-    every unit to its end, none run past it or again: each equals its own offline campaign
-    to 1e-9 in its folders on the learner's and the coordinator's host; every agent ends."""
+    """Two units, one container per role and host, unit_01 of one batch; the coordinator
+    SIGKILLed once that is in its summary. `--coordinate --resume` goes on with both, the
+    complete unit_01 not run again: each equals its own offline campaign to 1e-9 on the
+    learner's and the coordinator's host, no batch past its end or again."""
+    fleet = tmp_path / 'fleet.yaml'  # on the site's hosts: the same names
+    fleet.write_text(FLEET_ON_HOSTS.read_text() + '  unit_config:\n    unit_01: {batches: 1}\n')
+    site.file, site.deployment = str(fleet), load(str(fleet), list(ROLES))
     sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
     _start_site(site, *sets, host_timeout='1')
-    plans = plan_fleet(None, ['batches=3', *SHORT, *sets], 2, seed=0)
+    spec = site.deployment.fleet
+    plans = plan_fleet(None, ['batches=3', *SHORT, *sets], spec.units, seed=spec.seed,
+                       per_unit=spec.per_unit)
     heard = [site.folder('coordinator') / p.name / 'summary.json' for p in plans]
-    site.wait_for("a unit's batch 1 in the coordinator's summary", lambda: any(
-        s.is_file() and json.loads(s.read_text())['batches'] for s in heard))
+    site.wait_for("unit_01's batch in the coordinator's summary", lambda: heard[0].is_file()
+                  and json.loads(heard[0].read_text())['batches'])
     _kill_coordinator(site)
     log = site.folder('historian') / 'logs' / 'learner_1.log'  # both learners' container
-    site.wait_for('both learners idle', lambda: all(
-        f'[{p.name}.learner]: no beat of the coordinator' in log.read_text(errors='replace')
-        for p in plans), 60)
+    site.wait_for("unit_02's learner idle", lambda: '[unit_02.learner]: no beat of the '
+                  'coordinator' in log.read_text(errors='replace'), 60)
     _resume_to_the_end(site)
     for host, (role,) in site.deployment.hosts.items():
-        assert sorted(p.stem for p in (site.folder(host) / 'logs').glob('*.log')) == \
-            [f'{role}_1'], host
+        assert [p.stem for p in (site.folder(host) / 'logs').glob('*.log')] == [f'{role}_1']
     for p, summary in zip(plans, heard):
-        offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
-        unit = site.folder('historian') / p.name
-        _same_numbers(summary_entries(unit), offline)
-        assert [e['attempt'] for e in summary_entries(unit)] == [1, 1, 1]  # none again
+        unit, offline = site.folder('historian') / p.name, run_offline(p.cfg, tmp_path / p.name)
+        _same_numbers(summary_entries(unit), offline)  # unit_01: batch 1, unit_02: 1-3
+        assert {e['attempt'] for e in summary_entries(unit)} == {1}  # none again
         assert sorted(f.name for f in unit.glob('batch_*')) == \
-            [f'batch_00{b}.mcap' for b in (1, 2, 3)]  # none cut, none past its end
+            [f'batch_00{o["batch"]}.mcap' for o in offline]  # none cut, none past its end
         _same_numbers(summary_entries(summary.parent), offline)
         assert 'done' in json.loads(summary.read_text())
 
