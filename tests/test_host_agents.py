@@ -165,10 +165,10 @@ def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
             assert math.isclose(e[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, e, o)
 
 
-def _start_site(site: Site, *sets: str) -> None:
+def _start_site(site: Site, *sets: str, host_timeout: str | None = None) -> None:
     for host in site.deployment.hosts:
         site.agent(host, *sets)
-    site.coordinator(*_sets(sets))
+    site.coordinator(*(('--host-timeout', host_timeout) if host_timeout else ()), *_sets(sets))
 
 
 def _in_batch_2(site: Site) -> None:
@@ -178,6 +178,24 @@ def _in_batch_2(site: Site) -> None:
     site.wait_for('batch 2 started', lambda: plant_log.is_file() and 'RESET by learner at '
                   'batch 1 ' in plant_log.read_text(errors='replace'))
     time.sleep(0.5)
+
+
+def _kill_coordinator(site: Site) -> None:  # SIGKILL: its -9 is no failure of the site
+    killed = site.procs.pop('coordinator')
+    killed.send_signal(signal.SIGKILL)
+    killed.wait(10)
+
+
+def _resume_to_the_end(site: Site) -> None:
+    """Agents and nodes live on, idle; `--coordinate --resume` ends it, and them."""
+    for host in site.deployment.hosts:
+        assert site.procs[host].poll() is None, site.output(host)
+        assert all(pid_alive(p) for p in site.pids(host).values()), host
+    site.coordinator('--resume')
+    assert site.wait('coordinator') == 0, site.output('coordinator')
+    for host in site.deployment.hosts:
+        assert site.wait(host, 30) == 0, site.output(host)
+        assert site.pids(host) == {}, host
 
 
 # --- the campaign ---------------------------------------------------------------------
@@ -235,9 +253,7 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     the campaign completes, the cut batch is recorded with its faults, and every batch,
     the one run again too, has the offline loop's numbers."""
     sets = ('plant.batch_minutes=80.0',)  # whole batches: the kill lands mid-batch
-    for host in site.deployment.hosts:
-        site.agent(host, *sets)
-    site.coordinator('--host-timeout', '3', *_sets(sets))
+    _start_site(site, *sets, host_timeout='3')
     _in_batch_2(site)
     [mpc] = site.pids('control').values()
     site.procs['control'].send_signal(signal.SIGKILL)
@@ -293,15 +309,11 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     sees the campaign to its end and shuts every node down: the summary from the graph's
     events has every batch, with the numbers of the offline loop."""
     sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
-    for host in site.deployment.hosts:
-        site.agent(host, *sets)
-    site.coordinator('--host-timeout', '1', *_sets(sets))
+    _start_site(site, *sets, host_timeout='1')
     summary = site.folder('coordinator') / 'summary.json'
     site.wait_for('batch 1 in the coordinator\'s summary',
                   lambda: summary.is_file() and json.loads(summary.read_text())['batches'])
-    killed = site.procs.pop('coordinator')  # its -9 is not a failure of the site
-    killed.send_signal(signal.SIGKILL)
-    killed.wait(10)
+    _kill_coordinator(site)
     historian = site.folder('historian')
     at_kill = len(summary_entries(historian))
     learner_log = historian / 'logs' / 'learner.log'
@@ -312,13 +324,7 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     time.sleep(3.0)
     assert len(summary_entries(historian)) == idle
     assert not (historian / f'batch_00{idle + 1}.mcap.tmp').exists()  # none begun
-    for host in site.deployment.hosts:
-        assert site.procs[host].poll() is None, site.output(host)
-        assert all(pid_alive(p) for p in site.pids(host).values()), host
-    site.coordinator('--resume')
-    assert site.wait('coordinator') == 0, site.output('coordinator')
-    for host in site.deployment.hosts:
-        assert site.wait(host, 30) == 0, site.output(host)
+    _resume_to_the_end(site)
     offline = _offline(tmp_path, *sets)
     _same_numbers(summary_entries(site.folder('coordinator')), offline)
     _same_numbers(summary_entries(historian), offline)
@@ -339,23 +345,37 @@ def test_a_stop_signal_ends_the_agents_nodes_cleanly(site):
 FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
 
 
-@pytest.mark.parametrize('site', [str(FLEET_ON_HOSTS)], indirect=True)
 def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
-    """Two units, two to a container: the plants' container on the field host's agent,
-    the MPCs' on the control host's, the learners' on the historian's; each unit equals
-    its own offline campaign to 1e-9 and has its own folder on the learner's host and
-    on the coordinator's."""
-    _start_site(site)
-    assert site.wait('coordinator') == 0, site.output('coordinator')
+    """Two units, one container per role and host, unit_01 of one batch; the coordinator
+    SIGKILLed once that is in its summary. `--coordinate --resume` goes on with both, the
+    complete unit_01 not run again: each equals its own offline campaign to 1e-9 on the
+    learner's and the coordinator's host, no batch past its end or again."""
+    fleet = tmp_path / 'fleet.yaml'  # on the site's hosts: the same names
+    fleet.write_text(FLEET_ON_HOSTS.read_text() + '  unit_config:\n    unit_01: {batches: 1}\n')
+    site.file, site.deployment = str(fleet), load(str(fleet), list(ROLES))
+    sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
+    _start_site(site, *sets, host_timeout='1')
+    spec = site.deployment.fleet
+    plans = plan_fleet(None, ['batches=3', *SHORT, *sets], spec.units, seed=spec.seed,
+                       per_unit=spec.per_unit)
+    heard = [site.folder('coordinator') / p.name / 'summary.json' for p in plans]
+    site.wait_for("unit_01's batch in the coordinator's summary", lambda: heard[0].is_file()
+                  and json.loads(heard[0].read_text())['batches'])
+    _kill_coordinator(site)
+    log = site.folder('historian') / 'logs' / 'learner_1.log'  # both learners' container
+    site.wait_for("unit_02's learner idle", lambda: '[unit_02.learner]: no beat of the '
+                  'coordinator' in log.read_text(errors='replace'), 60)
+    _resume_to_the_end(site)
     for host, (role,) in site.deployment.hosts.items():
-        assert site.wait(host, 30) == 0, site.output(host)
-        assert sorted(p.stem for p in (site.folder(host) / 'logs').glob('*.log')) == \
-            [f'{role}_1'], host
-    plans = plan_fleet(None, ['batches=3', *SHORT], 2, seed=0)
-    for p in plans:
-        offline = run_offline(p.cfg, tmp_path / 'offline' / p.name)
-        _same_numbers(summary_entries(site.folder('historian') / p.name), offline)
-        _same_numbers(summary_entries(site.folder('coordinator') / p.name), offline)
+        assert [p.stem for p in (site.folder(host) / 'logs').glob('*.log')] == [f'{role}_1']
+    for p, summary in zip(plans, heard):
+        unit, offline = site.folder('historian') / p.name, run_offline(p.cfg, tmp_path / p.name)
+        _same_numbers(summary_entries(unit), offline)  # unit_01: batch 1, unit_02: 1-3
+        assert {e['attempt'] for e in summary_entries(unit)} == {1}  # none again
+        assert sorted(f.name for f in unit.glob('batch_*')) == \
+            [f'batch_00{o["batch"]}.mcap' for o in offline]  # none cut, none past its end
+        _same_numbers(summary_entries(summary.parent), offline)
+        assert 'done' in json.loads(summary.read_text())
 
 
 def test_a_node_killed_under_its_agent_is_restarted_by_it(site, tmp_path):
