@@ -1,7 +1,8 @@
 """The plant behind OPC UA (mlmpc_opcua): the deciding rules without ROS; a real plant
 server process (127.0.0.1, a free port, ended by its PID) refusing what a site refuses,
 with the status code; and the graph through the gateway giving the ROS plant's numbers,
-also with a server of another layout driven only through a tag map.
+also with a server of another layout driven only through a tag map; and the server on
+a deployment's field host (a network namespace: root), its link cut mid-batch.
 
 One file over 400 lines: the tests of one subject, sharing its helpers and fixtures.
 """
@@ -13,8 +14,10 @@ import math
 import os
 import random
 import signal
+import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -31,7 +34,7 @@ from mlmpc_opcua.roles import may_write
 from mlmpc_opcua.stepping import INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, Refused, \
     UnitStepper
 from mlmpc_opcua.users import add_user, check_password, read_users
-from support.opcua_site import PlantServer, build_site, free_port, gateway_settings
+from support.opcua_site import PlantServer, build_site, gateway_settings, script
 
 ROOT = Path(__file__).resolve().parent.parent
 RUN_CAMPAIGN = str(ROOT / 'scripts' / 'run_campaign.py')
@@ -400,31 +403,116 @@ def test_the_server_killed_and_started_again_aborts_the_attempt_which_runs_again
     assert batches[0]['attempt'] == 2 and batches[0]['faults'], batches[0]
 
 
-def test_the_connection_cut_for_3_s_mid_batch_is_survived_with_held_samples(site, tmp_path):
-    """The server's host unreachable for 3 s (a relay the test cuts): the plant applies
-    its safe input (HELD), the gateway reconnects by itself and reads what the server
-    wrote meanwhile from its history, the record is what the plant applied, and the
-    campaign completes without running a batch again."""
-    from support.tcp_cut import TcpCut
-    folder, _ = site
-    server_args = ['--set', 'plant.batch_minutes=40.0', '--input-timeout-s', '0.2']
-    with PlantServer(folder, CONFIG, *server_args) as server, \
-            TcpCut(server.port, free_port()) as relay:
-        via = f'opc.tcp://127.0.0.1:{relay.port}/mlmpc/'
-        out = tmp_path / 'cut'
-        campaign = _long_campaign(out, folder, via)
+FIELD_DEPLOYMENT = {'hosts': {'field': {'serves': 'opcua'}, 'control': ['plant', 'mpc'],
+                              'historian': ['learner']}}
+FIELD_ADDRESS = '10.77.0.1'  # a serving host's: the first address of the run's hosts
+
+
+def _hosts_json(out: Path, campaign: subprocess.Popen, timeout=60.0) -> dict:
+    path = out / 'logs' / 'hosts.json'
+    deadline = time.monotonic() + timeout
+    while not path.is_file():
+        assert campaign.poll() is None and time.monotonic() < deadline, 'no hosts.json'
+        time.sleep(0.05)
+    return json.loads(path.read_text())  # written whole (renamed into place)
+
+
+def _remove_hosts(placed: dict) -> dict:
+    """The run's hosts (as its hosts.json names them) taken down; what was still there."""
+    from mlmpc_bringup.hosts import Host, Hosts, existing
+    hosts = Hosts(placed['run_id'], placed['bridge'], {
+        name: Host(name, h['netns'], h['veth'], h['address'])
+        for name, h in placed['hosts'].items()})
+    left = existing(placed['run_id'])
+    hosts.remove()
+    return left if left['netns'] or left['links'] else {}
+
+
+def _listening(pid: int) -> list[str]:
+    """The TCP addresses the process's network namespace listens on, as ip:port."""
+    found = []
+    for line in Path(f'/proc/{pid}/net/tcp').read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        if state == '0A':
+            ip, port = local.split(':')
+            found.append('.'.join(str(int(ip[i:i + 2], 16)) for i in (6, 4, 2, 0))
+                         + f':{int(port, 16)}')
+    return found
+
+
+def _on_host(netns: str, job) -> None:
+    """`job` run on a thread that entered the host's namespace (its sockets are there)."""
+    from mlmpc_bringup.hosts import enter
+    failed = []
+
+    def run():
         try:
-            _wait_for_sample_20(folder, server.endpoint)
-            relay.cut(3.0)
-            output, _ = campaign.communicate(timeout=240)
+            enter(netns)
+            job()
+        except BaseException as exc:  # noqa: BLE001 (given to the caller's thread)
+            failed.append(exc)
+    thread = threading.Thread(target=run)
+    thread.start()
+    thread.join()
+    if failed:
+        raise failed[0]
+
+
+def test_the_field_host_cut_off_for_3_s_mid_batch_is_survived_with_held_samples(
+        site, tmp_path):
+    """The plant server on the deployment's field host (a namespace of the run), started
+    by its own command in it; the graph on the other hosts. The field host's link down
+    for 3 s mid-batch: the plant applies its safe input (HELD), the gateway reconnects by
+    itself and reads what the server wrote meanwhile from its history, the record is
+    what the plant applied, and the campaign completes without running a batch again."""
+    folder, _ = site
+    deployment = tmp_path / 'field.yaml'
+    deployment.write_text(yaml.safe_dump(FIELD_DEPLOYMENT))
+    endpoint = f'opc.tcp://{FIELD_ADDRESS}:4840/mlmpc/'
+    out = tmp_path / 'cut'
+    campaign = _long_campaign(out, folder, endpoint, '--deployment', str(deployment))
+    server = placed = None
+    try:
+        placed = _hosts_json(out, campaign)
+        field = placed['hosts']['field']
+        assert field['address'] == FIELD_ADDRESS and field['nodes'] == []
+        server = subprocess.Popen(
+            ['ip', 'netns', 'exec', field['netns'], script('mlmpc-plant-server'),
+             '--config', str(CONFIG), '--endpoint', endpoint, '--certs', str(folder / 'certs'),
+             '--users', str(folder / 'users'), '--set', 'plant.batch_minutes=40.0',
+             '--input-timeout-s', '0.2'], stdout=open(tmp_path / 'server.log', 'ab'),
+            stderr=subprocess.STDOUT, start_new_session=True)  # its own process tree
+        def sample_20():  # as the viewer, on the field host: nothing else reaches it
+            deadline = time.monotonic() + 60.0
+            while server.poll() is None and time.monotonic() < deadline:
+                try:
+                    socket.create_connection((FIELD_ADDRESS, 4840), timeout=0.5).close()
+                    break
+                except OSError:
+                    time.sleep(0.2)
+            _wait_for_sample_20(folder, endpoint)
+        _on_host(field['netns'], sample_20)
+        assert _listening(server.pid) == [f'{FIELD_ADDRESS}:4840']  # never 0.0.0.0
+        subprocess.run(['ip', 'link', 'set', field['veth'], 'down'], check=True)
+        try:
+            time.sleep(3.0)
         finally:
-            if campaign.poll() is None:
-                campaign.send_signal(signal.SIGINT)
-                campaign.wait(timeout=30)
+            subprocess.run(['ip', 'link', 'set', field['veth'], 'up'], check=True)
+        output, _ = campaign.communicate(timeout=240)
+    finally:
+        if campaign.poll() is None:
+            campaign.send_signal(signal.SIGINT)
+            campaign.wait(timeout=30)
+        if server is not None and server.poll() is None:
+            os.kill(server.pid, signal.SIGTERM)
+            server.wait(timeout=10)
+        left = _remove_hosts(placed) if placed is not None else {}
     assert campaign.returncode == 0, output
+    assert not left, left  # the launcher had taken its hosts down
     batches = load_campaign(out, trajectories=False)['batches']
     assert [(b['batch'], b['attempt']) for b in batches] == [(1, 1), (2, 1)], batches
     assert batches[0]['missed_samples'] >= 5 and batches[0]['degraded'], batches[0]
     assert batches[1]['missed_samples'] == 0
+    assert 'reconnected to' in (out / 'logs' / 'plant.log').read_text()  # the gateway's
     held = np.load(out / 'trajectories' / 'batch_001.npz')
     assert len(held['u']) == 200  # every interval in the record, as applied

@@ -4,6 +4,8 @@
       field: [plant]
       control: [mpc]
       historian: [learner]
+      plc: {serves: opcua}   # runs no node: the OPC UA plant server, started by its
+                             # own command (port: 4840 unless given)
     discovery: multicast   # multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) or
                            # static (ROS_STATIC_PEERS: every host's address)
 
@@ -20,13 +22,15 @@ memory.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import yaml
 
 LAUNCHER_HOST = 'launcher'
 DISCOVERY = ('multicast', 'static')
+SERVES = ('opcua',)  # what a host that runs no node may serve
+SERVER_KEYS = ('serves', 'port')
 _HOST_NAME = re.compile(r'^[a-z][a-z0-9_]{0,19}$')
 
 
@@ -88,10 +92,33 @@ def parse_fleet(doc) -> FleetSpec:
 
 
 @dataclass(frozen=True)
+class Server:
+    """A host that runs no node of the graph, only a server started by its own command
+    (the OPC UA plant server, docs/OPCUA.md): the launcher waits for it to listen."""
+    serves: str
+    port: int = 4840
+
+
+def parse_server(host: str, doc) -> Server:
+    unknown = sorted(set(doc) - set(SERVER_KEYS))
+    if unknown:
+        raise DeploymentError(f"host {host!r}: unknown key(s) {', '.join(unknown)}; known: "
+                              f"{', '.join(SERVER_KEYS)}")
+    if doc.get('serves') not in SERVES:
+        raise DeploymentError(f"host {host!r}: serves must be one of {', '.join(SERVES)}, "
+                              f"got {doc.get('serves')!r}")
+    port = doc.get('port', 4840)
+    if isinstance(port, bool) or not isinstance(port, int) or not 1 <= port <= 65535:
+        raise DeploymentError(f'host {host!r}: port must be an integer 1-65535, got {port!r}')
+    return Server(doc['serves'], port)
+
+
+@dataclass(frozen=True)
 class Deployment:
     hosts: dict  # host -> tuple of node names; {}: all on this host
     discovery: str = 'multicast'
     fleet: FleetSpec | None = None
+    serves: dict = field(default_factory=dict)  # host -> Server: runs no node of the graph
 
     @property
     def placed(self) -> bool:
@@ -104,10 +131,12 @@ class Deployment:
         raise KeyError(node)
 
     def host_names(self) -> list[str]:
-        return [*self.hosts, LAUNCHER_HOST]
+        return [*self.serves, *self.hosts, LAUNCHER_HOST]
 
     def runs_on(self, host: str) -> tuple:
-        """What runs on `host`: its nodes, or the launcher."""
+        """What runs on `host`: its nodes, its server, or the launcher."""
+        if host in self.serves:
+            return (f'{self.serves[host].serves} server',)
         return self.hosts.get(host, (LAUNCHER_HOST,))
 
     def host_env(self, environ) -> dict[str, str]:
@@ -127,7 +156,8 @@ class Deployment:
         if self.discovery == 'static':  # no multicast at all: only the listed peers
             env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
             if addresses:
-                env['ROS_STATIC_PEERS'] = ';'.join(addresses[h] for h in self.host_names())
+                env['ROS_STATIC_PEERS'] = ';'.join(addresses[h] for h in self.host_names()
+                                                   if h not in self.serves)  # no DDS there
         return env
 
 
@@ -155,13 +185,17 @@ def parse(doc, nodes) -> Deployment:
     if not isinstance(hosts, dict) or not hosts:
         raise DeploymentError('hosts must map each host name to the nodes it runs')
     placed: dict[str, str] = {}
-    clean = {}
+    clean, serves = {}, {}
     for host, on in hosts.items():
         if not isinstance(host, str) or not _HOST_NAME.match(host) or host == LAUNCHER_HOST:
             raise DeploymentError(f'host name {host!r}: lower-case letters, digits and _, '
                                   f'at most 20, starting with a letter; not {LAUNCHER_HOST!r}')
+        if isinstance(on, dict):
+            serves[host] = parse_server(host, on)
+            continue
         if not isinstance(on, list) or not on:
-            raise DeploymentError(f'host {host!r}: give a list of nodes')
+            raise DeploymentError(f'host {host!r}: give a list of nodes, or '
+                                  '{serves: opcua} for a host that runs no node')
         for node in on:
             if node not in nodes:
                 raise DeploymentError(f'host {host!r}: unknown node {node!r}; the graph has '
@@ -174,7 +208,7 @@ def parse(doc, nodes) -> Deployment:
     missing = [n for n in nodes if n not in placed]
     if missing:
         raise DeploymentError(f"node(s) {', '.join(missing)} placed on no host")
-    return Deployment(clean, discovery, fleet)
+    return Deployment(clean, discovery, fleet, serves)
 
 
 def load(path, nodes) -> Deployment:
