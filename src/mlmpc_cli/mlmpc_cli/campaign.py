@@ -333,7 +333,10 @@ def main(argv=None) -> int:
         if graph_missing():
             return 2
         node_params = parse_node_params(ap, args)
-        if cfg.plant.interface == 'opcua':  # a plant server that refuses us: nothing written
+        # a plant server that refuses us: nothing written (one on a serving host of the
+        # deployment is reachable only from the hosts, once made: the gateway's configure
+        # refuses instead)
+        if cfg.plant.interface == 'opcua' and not (deployment and deployment.serves):
             from mlmpc_opcua.client import refusal
             reason = refusal(cfg.opcua)
             if reason:
