@@ -95,6 +95,11 @@ def _cut_for(veth: str, seconds: float) -> None:
     ({'hosts': {'launcher': GRAPH}}, "not 'launcher'"),
     ({'hosts': {'a': ['plant', 'mpc', 'learner', 'hmi']}}, "unknown node 'hmi'"),
     ({'hosts': {'a': GRAPH}, 'ports': 1}, 'unknown key(s) ports'),
+    ({'hosts': {'a': GRAPH, 'f': {'serves': 'modbus'}}}, 'serves must be one of opcua'),
+    ({'hosts': {'a': GRAPH, 'f': {'serves': 'opcua', 'port': 0}}}, 'port must be an integer'),
+    ({'hosts': {'a': GRAPH, 'f': {'serves': 'opcua', 'nodes': ['plant']}}},
+     'unknown key(s) nodes'),
+    ({'hosts': {'a': GRAPH, 'f': []}}, "host 'f': give a list of nodes, or {serves: opcua}"),
 ])
 def test_a_bad_deployment_is_refused_by_name(doc, message):
     with pytest.raises(DeploymentError, match=message.replace('(', r'\(').replace(')', r'\)')):
@@ -108,6 +113,16 @@ def test_static_discovery_lists_every_host_and_no_multicast():
     assert env['ROS_STATIC_PEERS'] == '10.77.0.1;10.77.0.2;10.77.0.3'
     assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     assert d.host_of('learner') == 'b'
+
+
+def test_a_serving_host_runs_no_node_has_the_first_address_and_no_dds():
+    d = parse({'hosts': {'a': ['plant', 'mpc'], 'field': {'serves': 'opcua'}, 'b': ['learner']},
+               'discovery': 'static'}, GRAPH)
+    assert d.host_names() == ['field', 'a', 'b', 'launcher']  # field: 10.77.0.1
+    assert d.serves['field'].port == 4840 and 'field' not in d.hosts
+    env = d.ros_env({'field': '10.77.0.1', 'a': '10.77.0.2', 'b': '10.77.0.3',
+                     'launcher': '10.77.0.4'})
+    assert env['ROS_STATIC_PEERS'] == '10.77.0.2;10.77.0.3;10.77.0.4'
 
 
 def test_hosts_of_a_killed_launcher_are_removed_by_the_next_run(runs):
