@@ -4,8 +4,6 @@
       field: [plant]
       control: [mpc]
       historian: [learner]
-      plc: {serves: opcua}   # runs no node: the OPC UA plant server, started by its
-                             # own command (port: 4840 unless given)
     discovery: multicast   # multicast (ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET) or
                            # static (ROS_STATIC_PEERS: every host's address)
 
@@ -18,6 +16,11 @@ lifecycle manager, restarts) runs on a host of its own, `launcher`. Without a de
 everything runs on this host, over loopback. On this machine the hosts are network
 namespaces (hosts.py); DDS is told to use UDP only, as between machines that share no
 memory.
+
+A host may run no node but serve the OPC UA plant server, started there by its own
+command (`field: {serves: opcua}`, `port: 4840` unless given; the gateway, the graph's
+`plant`, on another host): such hosts get the first addresses, and the graph starts
+once each listens (placement.py).
 """
 from __future__ import annotations
 
