@@ -412,7 +412,9 @@ def _hosts_json(out: Path, campaign: subprocess.Popen, timeout=60.0) -> dict:
     path = out / 'logs' / 'hosts.json'
     deadline = time.monotonic() + timeout
     while not path.is_file():
-        assert campaign.poll() is None and time.monotonic() < deadline, 'no hosts.json'
+        if campaign.poll() is not None:  # e.g. not root: no hosts
+            raise AssertionError(f'no {path}: {campaign.communicate()[0]}')
+        assert time.monotonic() < deadline, f'no {path}'
         time.sleep(0.05)
     return json.loads(path.read_text())  # written whole (renamed into place)
 
