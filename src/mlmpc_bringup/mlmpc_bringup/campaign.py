@@ -263,10 +263,12 @@ def run_graph(units: list[GraphUnit], logs: Path, *, nodes_per_process: int = 1,
     placed = Placement(deployment, logs, notify)
     try:
         try:
-            placed.enter()  # the launcher's own node runs on its host
+            placed.enter(lambda: bool(stop))  # the launcher's own node runs on its host
         except HostsError as exc:
             raise CampaignFailed(f'cannot make the hosts of the deployment: {exc}',
                                  exit_code=2) from exc
+        if stop:
+            raise Interrupted(stop[0])
         rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         node = Node('campaign_launcher')
         executor = make_executor()  # the nodes' own (mlmpc_ros.executors)

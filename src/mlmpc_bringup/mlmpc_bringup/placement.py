@@ -26,8 +26,9 @@ class Placement:
         self.home = None  # this process's own network namespace, to come back to
         self.env_before: dict = {}
 
-    def enter(self) -> None:
-        """Make the hosts and move this process (before rclpy starts) onto its own."""
+    def enter(self, stopped=lambda: False) -> None:
+        """Make the hosts and move this process (before rclpy starts) onto its own.
+        stopped(): a stop signal came (the wait for a serving host's server ends)."""
         if self.deployment is None:
             return
         d = self.deployment
@@ -44,7 +45,7 @@ class Placement:
         self.home = os.open('/proc/self/ns/net', os.O_RDONLY)
         enter(self.hosts.hosts[LAUNCHER_HOST].netns)
         for name, server in d.serves.items():
-            self._wait_for_server(name, server.port)
+            self._wait_for_server(name, server.port, stopped)
 
     def _entry(self, name: str) -> dict:
         h, d = self.hosts.hosts[name], self.deployment
@@ -55,14 +56,14 @@ class Placement:
             entry['nodes'] = list(d.runs_on(name))
         return entry
 
-    def _wait_for_server(self, name: str, port: int) -> None:
+    def _wait_for_server(self, name: str, port: int, stopped) -> None:
         """Until the host's server accepts a connection (from the launcher's host, so
         across the bridge as the graph's nodes will connect)."""
         h = self.hosts.hosts[name]
         self.notify(f'waiting for the server on host {name}: start it there, listening on '
                     f'{h.address}:{port} (ip netns exec {h.netns} ...)')
         deadline = time.monotonic() + SERVER_WAIT_S
-        while True:
+        while not stopped():
             try:
                 with socket.create_connection((h.address, port), timeout=0.5):
                     return
