@@ -25,6 +25,7 @@ COMMANDS = {
     'mlmpc-command': 'command',
     'mlmpc-users': 'users',
     'mlmpc-benchmark-opcua': 'benchmark_opcua',
+    'mlmpc-benchmark-hmi': 'benchmark_hmi',
     # the OPC UA site's programs, from their own package
     'mlmpc-plant-server': 'mlmpc_opcua.server',
     'mlmpc-opcua-certs': 'mlmpc_opcua.certs',
