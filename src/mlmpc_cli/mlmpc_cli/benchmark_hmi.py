@@ -6,7 +6,8 @@ A realtime campaign with the screen and a users file (as tests/test_hmi.py start
 batches of 120 samples), headless chromium through selenium (Debian's chromium and
 chromium-driver, scripts/test_deps.sh), an operator logged in; then `--cycles` times:
 click HOLD, time until the page's phase badge says HELD; click RESTART, time until it says
-RUNNING. Times are taken in the page (performance.now() at the click, a MutationObserver
+RUNNING (and RESTARTING, the state the RESTART's answer shows on the way). Times are
+taken in the page (performance.now() at the click, a MutationObserver
 on the badge's data-phase), so the WebDriver round trip is not in them. A HOLD is clicked
 only early enough in a batch (not in its last 30 samples) that the cycle ends within it.
 Prints every cycle, then median, p95 and max of each with the command, the CPU model and
@@ -30,16 +31,17 @@ from .common import test_module
 
 BATCHES = 20  # more than the cycles need: the campaign is stopped when they are done
 LATE = 30  # samples before a batch's end after which no HOLD is clicked
-# click a command button and note, in the page, when the badge first shows `target`
+# click a command button and note, in the page, when the badge first shows each phase
+# after it, up to `target`
 CLICK = """
 const [command, target] = arguments;
 const badge = document.getElementById('phase');
-window.benchSeen = null;
+window.benchSeen = {};
 const t0 = performance.now();
 const obs = new MutationObserver(() => {
-  if (window.benchSeen === null && badge.dataset.phase === target) {
-    window.benchSeen = performance.now() - t0; obs.disconnect();
-  }
+  const p = badge.dataset.phase;
+  if (!(p in window.benchSeen)) window.benchSeen[p] = performance.now() - t0;
+  if (p === target) obs.disconnect();
 });
 obs.observe(badge, {attributes: true, attributeFilter: ['data-phase']});
 document.getElementById('cmd-' + command).click();
@@ -57,11 +59,12 @@ def cpu_model() -> str:
     return f'unknown CPU, {os.cpu_count()} CPUs'
 
 
-def click_and_time(hmi, browser, command: str, target: str, launcher, log) -> float:
-    """ms from the click of `command` to the badge showing `target`."""
+def click_and_time(hmi, browser, command: str, target: str, launcher, log) -> dict:
+    """ms from the click of `command` to the badge showing each phase, up to `target`."""
     browser.execute_script(CLICK, command, target)
-    return hmi.wait_until(f'{target} after {command}', 15, lambda: browser.execute_script(
-        'return window.benchSeen;'), launcher, log)
+    return hmi.wait_until(f'{target} after {command}', 15, lambda: (
+        lambda seen: seen if target in seen else None)(browser.execute_script(
+            'return window.benchSeen;')), launcher, log)
 
 
 def hold_offered_early(hmi, browser, k: int) -> bool:
@@ -90,13 +93,18 @@ def main(argv=None) -> int:
         os.environ['ROS_DOMAIN_ID'] = str(ctx.__enter__())
     test_module('support/faults.py', 'support.faults')  # test_hmi imports it by that name
     hmi = test_module('test_hmi.py', 'test_hmi')
-    work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix='hmi_bench_'))
-    work.mkdir(parents=True, exist_ok=True)
+    if args.keep:
+        Path(args.keep).mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix='hmi_bench_') as tmp:
+        return measure(hmi, Path(args.keep or tmp), args, command)
+
+
+def measure(hmi, work: Path, args, command: str) -> int:
     port, log = hmi.free_port(), work / 'launcher.txt'
     print(f'benchmark_hmi: {args.cycles} cycles, batches of {hmi.K} samples, realtime at '
           f'rate factor {args.rate_factor:g}; ROS_DOMAIN_ID {os.environ["ROS_DOMAIN_ID"]}; '
-          f'folder {work}', flush=True)
-    held, running = [], []
+          f'folder {work}{"" if args.keep else " (removed at the end)"}', flush=True)
+    held, restarting, running = [], [], []
     launcher = hmi.operator_campaign(work, work / 'run', port, log, BATCHES, args.rate_factor)
     try:
         with hmi.chromium(work) as browser:
@@ -105,16 +113,20 @@ def main(argv=None) -> int:
             for i in range(args.cycles):
                 hmi.wait_until('HOLD offered early in a batch', 120,
                                lambda: hold_offered_early(hmi, browser, hmi.K), launcher, log)
-                held.append(click_and_time(hmi, browser, 'HOLD', 'HELD', launcher, log))
+                held.append(click_and_time(hmi, browser, 'HOLD', 'HELD', launcher,
+                                           log)['HELD'])
                 time.sleep(0.5)  # held for a moment, as an operator would be
-                running.append(click_and_time(hmi, browser, 'RESTART', 'RUNNING',
-                                              launcher, log))
-                print(f'cycle {i + 1:2d}: click -> HELD {held[-1]:6.0f} ms   '
-                      f'click -> RUNNING {running[-1]:6.0f} ms', flush=True)
+                seen = click_and_time(hmi, browser, 'RESTART', 'RUNNING', launcher, log)
+                restarting.append(seen.get('RESTARTING', float('nan')))
+                running.append(seen['RUNNING'])
+                print(f'cycle {i + 1:2d}: click -> HELD {held[-1]:6.0f} ms   click -> '
+                      f'RESTARTING {restarting[-1]:6.0f} ms, RUNNING {running[-1]:6.0f} ms',
+                      flush=True)
     finally:
         hmi.stop_by_pid(launcher)
     load_end = os.getloadavg()
-    print(f'{figures("HELD", held)}; {figures("RUNNING", running)} | {command} | '
+    print(f'{figures("HELD", held)}; {figures("RESTARTING", restarting)}; '
+          f'{figures("RUNNING", running)} | {command} | '
           f'{cpu_model()} | load average (1/5/15 min) {load[0]:.2f} {load[1]:.2f} '
           f'{load[2]:.2f} at start, {load_end[0]:.2f} at end')
     return 0
