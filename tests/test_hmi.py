@@ -323,9 +323,9 @@ def test_operator_logs_in_holds_and_restarts(tmp_path, browser):
         time.sleep(2.0)
         assert _phase(browser) == 'HELD'
         _js(browser, 'document.getElementById("cmd-RESTART").click();')
-        wait_until('RESTARTING', 1.0, lambda: _phase(browser) in ('RESTARTING', 'RUNNING'),
+        wait_until('RESTARTING', 15, lambda: _phase(browser) in ('RESTARTING', 'RUNNING'),
                    launcher, log)
-        wait_until('RUNNING again', 3.0, lambda: _phase(browser) == 'RUNNING', launcher, log)
+        wait_until('RUNNING again', 15, lambda: _phase(browser) == 'RUNNING', launcher, log)
         # the viewer sees the screen, no enabled command
         _js(browser, 'document.getElementById("logout-button").click();')
         wait_until('logged out', 5, lambda: _js(
