@@ -39,7 +39,7 @@ def pytest_unconfigure(config):
 SERIAL_GRAPH_FILES = {
     'test_faults.py', 'test_launcher_signals.py', 'test_lifecycle.py', 'test_diagnostics.py',
     'test_hmi.py', 'test_deployment.py', 'test_fleet.py', 'test_opcua.py',
-    'test_opcua_phase.py', 'test_host_agents.py', 'test_phase_graph.py',
+    'test_opcua_phase.py', 'test_host_agents.py', 'test_phase_graph.py', 'test_opcua_fleet.py',
 }
 # The longest units, handed out first (longest first) so that no long file is left to
 # run alone at the end; the rest go in xdist's order (most tests first).

@@ -35,6 +35,9 @@ NODE_CLASSES = {
     'mpc': ('mlmpc_controller.mpc_node', 'MpcNode'),
     'learner': ('mlmpc_learner.live_node', 'LiveLearnerNode'),
 }
+# the plant's place when its unit's plant is behind OPC UA (nodes.graph_node): its
+# session's asyncio loop is a thread of each gateway's own, so gateways share a process
+GATEWAY_CLASS = ('mlmpc_opcua.gateway_node', 'GatewayNode')
 # what a hosted node leaves to its container
 HOSTED_OPTIONS = {'enable_communication_interface': False, 'start_parameter_services': False,
                   'use_global_arguments': False}
@@ -55,8 +58,28 @@ def read_spec(path: str) -> tuple[str, list[dict]]:
     return process, nodes
 
 
+def config_file_of(ros_args: list) -> str | None:
+    """The config_file parameter among a node's ros_args (-p config_file:=PATH)."""
+    for flag, value in zip(ros_args, ros_args[1:]):
+        if flag == '-p' and value.startswith('config_file:='):
+            return value.partition(':=')[2]
+    return None
+
+
+def class_of(node: dict) -> tuple[str, str]:
+    """(module, class) of a hosted node: its role's, or the gateway for a plant whose
+    unit's config has plant.interface opcua (the launcher names only the role)."""
+    if node['role'] == 'plant':
+        from mlmpc_core.config import load_config
+        from .nodes import GATEWAY, graph_node
+        path = config_file_of(node['ros_args'])
+        if path and graph_node('plant', load_config(path)) == GATEWAY:
+            return GATEWAY_CLASS
+    return NODE_CLASSES[node['role']]
+
+
 def factory(node: dict):
-    module, cls = NODE_CLASSES[node['role']]
+    module, cls = class_of(node)
     node_class = getattr(import_module(module), cls)
     namespace = names.unit_namespace(node.get('unit', '')) or '/'
     return lambda: node_class(namespace=namespace,
@@ -98,11 +121,11 @@ def main(argv=None) -> int:
     args, ros_args = ap.parse_known_args(argv)
     try:
         process, nodes = read_spec(args.spec)
-    except (OSError, ValueError, KeyError) as exc:
+        factories = [factory(n) for n in nodes]
+    except (OSError, ValueError, KeyError) as exc:  # a bad config: ConfigError, a ValueError
         print(f'unit_container: {exc}', file=sys.stderr)
         return 2
-    return run_nodes([factory(n) for n in nodes], ros_args or None,
-                     serve=lifecycle_server(process))
+    return run_nodes(factories, ros_args or None, serve=lifecycle_server(process))
 
 
 if __name__ == '__main__':

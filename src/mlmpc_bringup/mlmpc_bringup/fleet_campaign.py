@@ -10,12 +10,18 @@ the fleet's summary and figure.
 The folder rules of a single campaign apply to each unit (run_folder.plan_run): a unit
 folder that holds a campaign is refused unless --resume or --force; on --resume the
 units already complete are not run again.
+
+A fleet whose plant is behind OPC UA (plant.interface: opcua) points each unit's gateway
+at a unit object of its own: unit_NN at the object of its position (Site/Unit_NN, or unit
+NN of a tag map) unless its unit_config sets opcua.unit. Two units on one object are
+refused before anything is written; an object the server lacks, before any unit starts.
 """
 from __future__ import annotations
 
 from pathlib import Path
 
 from mlmpc_core.atomic import write_json
+from mlmpc_core.config import ConfigError, override
 from mlmpc_core.fleet import FLEET_FIGURE, FLEET_FILE, FLEET_SUMMARY, fleet_summary, plot_fleet
 from mlmpc_core.summary import load_campaign
 
@@ -27,12 +33,51 @@ from .run_folder import RunFolderError, plan_run, prepare, remove_campaign
 def plan_folders(plans, out: Path, *, resume: bool, force: bool) -> dict:
     """unit name -> its RunPlan; decided for every unit before anything is written."""
     folders = {}
-    for p in plans:
+    for position, p in enumerate(plans, start=1):
         try:
-            folders[p.name] = plan_run(out / p.name, p.cfg, resume=resume, force=force)
+            folders[p.name] = plan_run(out / p.name, on_unit_object(p, position),
+                                       resume=resume, force=force)
         except RunFolderError as exc:
             raise RunFolderError(f'fleet unit {p.name}: {exc}') from None
+    check_unit_objects(folders)
     return folders
+
+
+def on_unit_object(p, position: int):
+    """The unit's config with its OPC UA unit object: its own opcua.unit, or its
+    position in the fleet."""
+    own = 'opcua.unit' in p.overrides or 'unit' in (p.overrides.get('opcua') or {})
+    if p.cfg.plant.interface != 'opcua' or own:
+        return p.cfg
+    return override(p.cfg, {'opcua.unit': position})
+
+
+def check_unit_objects(folders: dict) -> None:
+    """ConfigError if two units' gateways would share a unit object of one server."""
+    on: dict = {}
+    for name, plan in folders.items():
+        o = plan.cfg.opcua
+        if plan.cfg.plant.interface == 'opcua':
+            on.setdefault((o.endpoint, o.map, o.unit), []).append(name)
+    for (endpoint, _map, unit), units in on.items():
+        if len(units) > 1:
+            raise ConfigError(f"fleet units {', '.join(units)} are all on unit object "
+                              f'{unit} (opcua.unit) of {endpoint}: each unit needs its own; '
+                              'a unit takes its position unless its unit_config sets '
+                              'opcua.unit')
+
+
+def check_servers(units: dict) -> None:
+    """CampaignFailed (exit 2) naming the first unit whose plant server refuses its
+    gateway or lacks its unit object; units: name -> config."""
+    from mlmpc_opcua.client import refusal
+    from .campaign import CampaignFailed
+    for name, cfg in units.items():
+        if cfg.plant.interface == 'opcua':
+            reason = refusal(cfg.opcua)
+            if reason:
+                raise CampaignFailed(f'fleet unit {name}: unit object {cfg.opcua.unit}: '
+                                     f'{reason}', exit_code=2)
 
 
 def write_plan(out: Path, spec: FleetSpec, plans) -> None:
@@ -64,6 +109,7 @@ def run_fleet_ros(plans, folders: dict, out: Path, spec: FleetSpec, progress, **
     # work is spread over the period instead of arriving from every unit at once
     spread = plant.get('timing_mode') == 'realtime' and 'sample_phase' not in plant
     to_run = [p for p in plans if folders[p.name].mode != 'complete']
+    check_servers({p.name: folders[p.name].cfg for p in to_run})
     phases = sample_phases([p.name for p in to_run], spec.nodes_per_process)
     units = []
     for p in to_run:

@@ -2,7 +2,8 @@
 DCS runs it: started on its own, before a campaign, and up after one ends.
 
     mlmpc-plant-server --config FILE --units N --endpoint opc.tcp://HOST:4840/mlmpc/ \
-        --certs SITE_DIR --users SECRETS_FILE [--timing lockstep|realtime]
+        --certs SITE_DIR --users SECRETS_FILE [--timing lockstep|realtime] \
+        [--unit-config N=FILE ...]
 
 Only Basic256Sha256 and Aes256_Sha256_RsaPss with SignAndEncrypt are offered;
 --insecure-loopback binds 127.0.0.1 only and offers security None (debugging). Each unit
@@ -37,6 +38,9 @@ def parser(prog='mlmpc-plant-server') -> argparse.ArgumentParser:
     ap.add_argument('--config', required=True, help='campaign config (the plant of each unit)')
     ap.add_argument('--set', action='append', default=[], metavar='KEY=VALUE')
     ap.add_argument('--units', type=int, default=1)
+    ap.add_argument('--unit-config', action='append', default=[], metavar='N=FILE',
+                    help="unit N's plant from FILE (and the --set values) instead of "
+                         '--config: a site whose units differ (the same case study)')
     ap.add_argument('--endpoint', default='opc.tcp://0.0.0.0:4840/mlmpc/')
     ap.add_argument('--certs', type=Path, help='site folder of mlmpc-opcua-certs')
     ap.add_argument('--users', type=Path, help='secrets file of mlmpc-opcua-users (0600)')
@@ -63,9 +67,26 @@ def unit_io(cfg, timing: str) -> UnitIO:
                   timing)
 
 
+def unit_configs(args, io: UnitIO) -> dict:
+    """unit index -> its own config (--unit-config); ValueError names a bad one."""
+    own = {}
+    for item in args.unit_config:
+        index, sep, path = item.partition('=')
+        if not sep or not index.isdigit() or not 1 <= int(index) <= args.units:
+            raise ValueError(f'--unit-config {item!r}: want N=FILE, N from 1 to {args.units}')
+        cfg = load_config(path, args.set)
+        if unit_io(cfg, args.timing) != io:
+            raise ValueError(f'--unit-config {item!r}: not the I/O of --config (another '
+                             'case study or input bounds)')
+        own[int(index)] = cfg
+    return own
+
+
 async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]:
     """The server with its units, not started. layout: how a unit's tags are laid out."""
     cfg = load_config(args.config, args.set)
+    io = unit_io(cfg, args.timing)
+    own = unit_configs(args, io)
     endpoint = args.endpoint
     if args.insecure_loopback:
         endpoint = urlparse(endpoint)._replace(
@@ -80,13 +101,12 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
     await server.set_application_uri(SERVER_URI)
     server.set_force_server_timestamp(False)
     ns = await server.register_namespace(args.namespace)
-    io = unit_io(cfg, args.timing)
     runtimes, tag_of, requests = [], {}, {}
     for unit in range(1, args.units + 1):
         tags = await layout(server, ns, unit, io)
         if not any(name in tags for name in PHASE_METHODS):
             tags.update(await add_phase_methods(tags['Unit']))
-        stepper = UnitStepper(cfg, args.safe_input)
+        stepper = UnitStepper(own.get(unit, cfg), args.safe_input)
         rt = UnitRuntime(server, stepper, tags, args.timing, args.rate_factor,
                          args.input_timeout_s, args.held_sample_s)
         runtimes.append(rt)
