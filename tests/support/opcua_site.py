@@ -88,6 +88,11 @@ class PlantServer:
         self.stop()
         raise RuntimeError('plant server did not listen in time')
 
+    def cpu_seconds(self) -> float:
+        """The server process's CPU time so far (user + system, from /proc)."""
+        fields = Path(f'/proc/{self.proc.pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
     def stop(self, sig=signal.SIGTERM) -> None:
         if self.proc is None or self.proc.poll() is not None:
             return

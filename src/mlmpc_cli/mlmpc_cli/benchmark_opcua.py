@@ -68,6 +68,7 @@ def fleet(tmp: Path, site_tools, site: Path, n: int, sets: list[str], rate: floa
                                 'realtime', '--rate-factor', str(rate), *server_sets) as server:
         campaign(tmp / 'fleet', sets + site_tools.gateway_settings(site, server.endpoint),
                  rate, '--fleet', str(n))
+        server_cpu = server.cpu_seconds()
     units = {d.name: figures(d) for d in sorted((tmp / 'fleet').glob('unit_[0-9]*'))}
     for name, r in units.items():
         print(row(name, r))
@@ -75,6 +76,8 @@ def fleet(tmp: Path, site_tools, site: Path, n: int, sets: list[str], rate: floa
     print(row('all units', {'samples': len(lat), 'median': float(np.median(lat)),
                             'p99': float(np.percentile(lat, 99)),
                             'missed': sum(r['missed'] for r in units.values())}))
+    print(f'plant server: {server_cpu:.1f} s CPU, {1e3 * server_cpu / len(lat):.2f} ms per '
+          'sample (its start and the idle time before and after the batch included)')
     print(f'{n} units through one plant server, rate factor {rate:g}; {cpu_model()}; load '
           f'average {load_before:.2f} before, {os.getloadavg()[0]:.2f} after')
     return 0
