@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from mlmpc_bringup.container import GATEWAY_CLASS, NODE_CLASSES, class_of
 from mlmpc_bringup.fleet_campaign import plan_folders
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError, load_config
@@ -26,6 +27,17 @@ def fleet(out: Path, units: int, sets: list[str], timeout=600) -> subprocess.Com
     argv = [script('mlmpc-campaign'), '--fleet', str(units), '--config', str(CONFIG),
             '--out', str(out), *[a for s in sets for a in ('--set', s)]]
     return subprocess.run(argv, capture_output=True, text=True, timeout=timeout)
+
+
+def test_a_hosted_plant_is_the_gateway_where_its_units_config_has_opcua(tmp_path):
+    for interface, expected in (('opcua', GATEWAY_CLASS), ('ros', NODE_CLASSES['plant'])):
+        path = tmp_path / f'{interface}.yaml'
+        path.write_text(yaml.safe_dump({'plant': {'interface': interface},
+                                        'opcua': {'security': 'None'}}))
+        node = {'role': 'plant', 'ros_args': ['--params-file', 'plant.yaml',
+                                              '-p', f'config_file:={path}']}
+        assert class_of(node) == expected
+    assert class_of({'role': 'mpc', 'ros_args': []}) == NODE_CLASSES['mpc']
 
 
 def test_two_units_on_one_object_are_refused_naming_them(tmp_path):
