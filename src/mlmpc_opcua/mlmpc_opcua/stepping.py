@@ -114,7 +114,8 @@ class UnitStepper:
             self.drops.add('start_batch', reason)
             raise Refused('BadInvalidArgument', reason)
         if self.phase.state != State.IDLE:
-            raise Refused(BAD_STATE, f'the plant is {self.phase.state.value}: RESET first')
+            # not now, as the ROS plant answers it: the batch engine's next try RESETs first
+            raise Refused(IN_PROGRESS, f'the plant is {self.phase.state.value}: RESET first')
         if not isinstance(scenario, dict):
             raise Refused('BadInvalidArgument', 'scenario_json must be a JSON object')
         try:
