@@ -269,7 +269,9 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     assert [e['batch'] for e in entries] == [1, 2, 3]
     restarts = json.loads((site.folder('control') / 'logs' / 'restarts.json').read_text())
     assert [(r['node'], r['pid_old'], r['with_agent']) for r in restarts] == [('mpc', mpc, True)]
-    cut = next(e for e in entries if e['batch'] == restarts[0]['batch'])
+    # the batch the kill cut (a restarted agent may know only an earlier one as it starts)
+    [cut] = [e for e in entries if e['attempt'] > 1]
+    assert cut['batch'] == 2 and restarts[0]['batch'] <= 2, (cut, restarts)
     assert any(f['kind'] == 'node_restart' for f in cut['faults']), cut['faults']
     [aborted] = [f for f in cut['faults'] if f['kind'] == 'aborted_attempt']
     assert aborted['reason'] == "host 'control' lost: no beat for 3 s", aborted

@@ -45,7 +45,10 @@ def plan_folders(plans, out: Path, *, resume: bool, force: bool) -> dict:
 
 def on_unit_object(p, position: int):
     """The unit's config with its OPC UA unit object: its own opcua.unit, or its
-    position in the fleet."""
+    position in the fleet. None (resumed on its folder's config, which holds its unit
+    object already) stays None."""
+    if p.cfg is None:
+        return None
     own = 'opcua.unit' in p.overrides or 'unit' in (p.overrides.get('opcua') or {})
     if p.cfg.plant.interface != 'opcua' or own:
         return p.cfg
