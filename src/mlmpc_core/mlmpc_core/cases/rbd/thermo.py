@@ -48,19 +48,30 @@ class Thermo:
         self.C = d['psat'][idx]
         self.volatile = d['is_volatile'][idx]  # non-volatile species: Psat = 0
         self.P = float(pressure)
+        # constants of the correlations, hoisted out of the Newton's inner calls
+        C = self.C
+        self._c0, self._c1, self._c2, self._c3, self._c4 = (C[:, i].copy() for i in range(5))
+        self._neg_c1 = -C[:, 1]
+        self._c3c4 = C[:, 3] * C[:, 4]
+        self._c4m1 = C[:, 4] - 1.0
+        self._neg_alpha = -self.alpha
+        self._all_volatile = bool(np.all(self.volatile))
 
     def ln_psat(self, T):
         """ln Psat [Pa], (..., nc); non-volatile species get -inf-like -700."""
-        T = np.asarray(T, dtype=float)[..., None]
-        C = self.C
-        lnp = C[:, 0] + C[:, 1] / T + C[:, 2] * np.log(T) + C[:, 3] * T ** C[:, 4]
-        return np.where(self.volatile, lnp, -700.0)
+        return self._ln_psat(np.asarray(T, dtype=float)[..., None])
+
+    def _ln_psat(self, T):
+        # T (..., 1)
+        lnp = self._c0 + self._c1 / T + self._c2 * np.log(T) + self._c3 * T ** self._c4
+        return lnp if self._all_volatile else np.where(self.volatile, lnp, -700.0)
 
     def dln_psat_dT(self, T):
-        T = np.asarray(T, dtype=float)[..., None]
-        C = self.C
-        d = -C[:, 1] / T ** 2 + C[:, 2] / T + C[:, 3] * C[:, 4] * T ** (C[:, 4] - 1.0)
-        return np.where(self.volatile, d, 0.0)
+        return self._dln_psat_dT(np.asarray(T, dtype=float)[..., None])
+
+    def _dln_psat_dT(self, T):
+        d = self._neg_c1 / T ** 2 + self._c2 / T + self._c3c4 * T ** self._c4m1
+        return d if self._all_volatile else np.where(self.volatile, d, 0.0)
 
     def latent_heat(self, T):
         """Heat of vaporisation [kJ/kmol] from Clausius-Clapeyron on the Psat correlation
@@ -70,10 +81,13 @@ class Thermo:
 
     def ln_gamma(self, x, T):
         """NRTL ln gamma, x (..., nc), T (...,)."""
-        T = np.asarray(T, dtype=float)[..., None, None]
+        return self._ln_gamma(np.asarray(x, dtype=float),
+                              np.asarray(T, dtype=float)[..., None, None])
+
+    def _ln_gamma(self, x, T):
+        # x (..., nc) float, T (..., 1, 1)
         tau = self.a + self.b / T  # (..., nc, nc), tau[i, j]
-        G = np.exp(-self.alpha * tau)
-        x = np.asarray(x, dtype=float)
+        G = np.exp(self._neg_alpha * tau)
         xG = np.einsum('...i,...ij->...j', x, G)  # sum_k x_k G_kj
         xtG = np.einsum('...i,...ij->...j', x, tau * G)  # sum_k x_k tau_kj G_kj
         eps = xtG / xG
@@ -90,18 +104,22 @@ class Thermo:
         d ln Psat/dT), so convergence is fast but not exactly quadratic."""
         x = np.asarray(x, dtype=float)
         T = np.array(np.broadcast_to(np.asarray(T0, dtype=float), x.shape[:-1]), dtype=float)
+        P = self.P
         for _ in range(max_iter):
-            lg = self.ln_gamma(x, T)
-            lp = self.ln_psat(T)
-            w = x * np.exp(lg + lp) / self.P
+            Tc = T[..., None]
+            lg = self._ln_gamma(x, Tc[..., None])
+            lp = self._ln_psat(Tc)
+            w = x * np.exp(lg + lp) / P
             s = np.maximum(w.sum(axis=-1), 1e-300)  # no volatile left: T runs to T_MAX
             f = np.log(s)
-            slope = np.maximum((w * self.dln_psat_dT(T)).sum(axis=-1) / s, 1e-3)
+            slope = np.maximum((w * self._dln_psat_dT(Tc)).sum(axis=-1) / s, 1e-3)
             step = np.clip(f / slope, -25.0, 25.0)
             T = np.clip(T - step, 250.0, T_MAX)
             if np.all((np.abs(step) < tol) | (T >= T_MAX)):
                 break
-        lg = self.ln_gamma(x, T)
-        w = np.where(self.volatile, x * np.exp(lg + self.ln_psat(T)) / self.P, 0.0)
+        Tc = T[..., None]
+        w = x * np.exp(self._ln_gamma(x, Tc[..., None]) + self._ln_psat(Tc)) / P
+        if not self._all_volatile:
+            w = np.where(self.volatile, w, 0.0)
         y = w / np.maximum(w.sum(axis=-1, keepdims=True), 1e-300)
         return T, y
