@@ -116,7 +116,7 @@ class RbdColumn:
         L_ref = self.L_set * MD / (MD + self.m_cut)
         L_out = self.s_weir * softplus((MT - self.M_weir) / self.s_weir) / self.tau_tray
         r = self.kin.rates(nR, TR)
-        lam = self.th_R.latent_heat(TR)[:, self.vol]  # (m, 4) kJ/kmol
+        lam = self.th_T.latent_heat(TR)  # (m, 4) kJ/kmol: th_T holds the volatile species
         return dict(nR=nR, TR=TR, TbR=TbR, yR=yR[:, self.vol], V=V, nT=nT, xT=xT, TT=TT,
                     yT=yT, MT=MT, L_out=L_out, xD=xD, MD=MD, L_ref=L_ref, r=r, lam=lam,
                     C=nR @ self.cp + self.C_vessel)
