@@ -103,11 +103,11 @@ class RbdColumn:
         nT = np.maximum(Ym[:, I_NT].reshape(m, N_TRAYS, NV), self.nmin)
         nD = np.maximum(Ym[:, I_ND], 0.0)
         xR = nR / nR.sum(axis=1, keepdims=True)
-        TbR, yR = self.th_R.bubble_point(xR, np.broadcast_to(self._Tb_R, (m,)))
+        TbR, yR = self.th_R.bubble_point(xR, self._Tb_R)  # warm start, broadcast
         self._Tb_R = TbR[0].copy()
         MT = nT.sum(axis=2)
         xT = nT / MT[..., None]
-        TT, yT = self.th_T.bubble_point(xT, np.broadcast_to(self._Tb_T, (m, N_TRAYS)))
+        TT, yT = self.th_T.bubble_point(xT, self._Tb_T)
         self._Tb_T = TT[0].copy()
         s = self.s_boil
         V = self.k_boil * s * softplus((TR - TbR) / s)

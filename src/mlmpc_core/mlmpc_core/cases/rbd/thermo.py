@@ -103,7 +103,8 @@ class Thermo:
         Returns (T, y). The Newton slope neglects d ln gamma/dT (small next to
         d ln Psat/dT), so convergence is fast but not exactly quadratic."""
         x = np.asarray(x, dtype=float)
-        T = np.array(np.broadcast_to(np.asarray(T0, dtype=float), x.shape[:-1]), dtype=float)
+        T = np.empty(x.shape[:-1])
+        T[...] = T0
         P = self.P
         for _ in range(max_iter):
             Tc = T[..., None]
@@ -113,9 +114,10 @@ class Thermo:
             s = np.maximum(w.sum(axis=-1), 1e-300)  # no volatile left: T runs to T_MAX
             f = np.log(s)
             slope = np.maximum((w * self._dln_psat_dT(Tc)).sum(axis=-1) / s, 1e-3)
-            step = np.clip(f / slope, -25.0, 25.0)
-            T = np.clip(T - step, 250.0, T_MAX)
-            if np.all((np.abs(step) < tol) | (T >= T_MAX)):
+            # maximum/minimum: the values of np.clip without its Python wrapper
+            step = np.minimum(np.maximum(f / slope, -25.0), 25.0)
+            T = np.minimum(np.maximum(T - step, 250.0), T_MAX)
+            if ((np.abs(step) < tol) | (T >= T_MAX)).all():
                 break
         Tc = T[..., None]
         w = x * np.exp(self._ln_gamma(x, Tc[..., None]) + self._ln_psat(Tc)) / P
