@@ -111,9 +111,10 @@ class Thermo:
             lg = self._ln_gamma(x, Tc[..., None])
             lp = self._ln_psat(Tc)
             w = x * np.exp(lg + lp) / P
-            s = np.maximum(w.sum(axis=-1), 1e-300)  # no volatile left: T runs to T_MAX
+            # np.add.reduce: what ndarray.sum calls, without its Python layer
+            s = np.maximum(np.add.reduce(w, axis=-1), 1e-300)  # no volatile: T runs to T_MAX
             f = np.log(s)
-            slope = np.maximum((w * self._dln_psat_dT(Tc)).sum(axis=-1) / s, 1e-3)
+            slope = np.maximum(np.add.reduce(w * self._dln_psat_dT(Tc), axis=-1) / s, 1e-3)
             # maximum/minimum: the values of np.clip without its Python wrapper
             step = np.minimum(np.maximum(f / slope, -25.0), 25.0)
             T = np.minimum(np.maximum(T - step, 250.0), T_MAX)
