@@ -103,11 +103,11 @@ class RbdColumn:
         nT = np.maximum(Ym[:, I_NT].reshape(m, N_TRAYS, NV), self.nmin)
         nD = np.maximum(Ym[:, I_ND], 0.0)
         xR = nR / nR.sum(axis=1, keepdims=True)
-        TbR, yR = self.th_R.bubble_point(xR, np.broadcast_to(self._Tb_R, (m,)))
+        TbR, yR = self.th_R.bubble_point(xR, self._Tb_R)  # warm start, broadcast
         self._Tb_R = TbR[0].copy()
         MT = nT.sum(axis=2)
         xT = nT / MT[..., None]
-        TT, yT = self.th_T.bubble_point(xT, np.broadcast_to(self._Tb_T, (m, N_TRAYS)))
+        TT, yT = self.th_T.bubble_point(xT, self._Tb_T)
         self._Tb_T = TT[0].copy()
         s = self.s_boil
         V = self.k_boil * s * softplus((TR - TbR) / s)
@@ -116,7 +116,7 @@ class RbdColumn:
         L_ref = self.L_set * MD / (MD + self.m_cut)
         L_out = self.s_weir * softplus((MT - self.M_weir) / self.s_weir) / self.tau_tray
         r = self.kin.rates(nR, TR)
-        lam = self.th_R.latent_heat(TR)[:, self.vol]  # (m, 4) kJ/kmol
+        lam = self.th_T.latent_heat(TR)  # (m, 4) kJ/kmol: th_T holds the volatile species
         return dict(nR=nR, TR=TR, TbR=TbR, yR=yR[:, self.vol], V=V, nT=nT, xT=xT, TT=TT,
                     yT=yT, MT=MT, L_out=L_out, xD=xD, MD=MD, L_ref=L_ref, r=r, lam=lam,
                     C=nR @ self.cp + self.C_vessel)
