@@ -24,7 +24,7 @@ from mlmpc_core.plants import make_plant
 from mlmpc_core.safe_input import parse_safe_input, safe_input
 from mlmpc_core.sequence import Drops, start_rejection
 from mlmpc_core.summary import jsonable
-from mlmpc_core.trajectory_stats import median_p99
+from mlmpc_core.run_end import end_detail
 
 # InputStatus, as mlmpc_interfaces/Measurement numbers them
 INPUT_NONE, INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, INPUT_OPERATOR_HOLD = 0, 1, 2, 3, 4
@@ -194,17 +194,7 @@ class UnitStepper:
 
     def end_detail(self) -> dict:
         """The END event's detail, as the plant node gives it; resets the batch counts."""
-        truth = self.plant.truth(self.batch)
-        lat = self.latencies_ms
-        detail = {'loop_latency_ms': {**median_p99(lat), 'count': len(lat)},
-                  'loop_latency_samples_ms': lat,
-                  'missed_samples': self.missed, 'rejected_inputs': self.rejected_inputs,
-                  'held_samples': self.held, 'late_inputs': self.late,
-                  'operator_held': self.operator_held,
-                  'phase_changes': self.phase.take_history(),
-                  'dropped': self.drops.take(),
-                  'truth': {key: np.asarray(v).tolist() for key, v in truth.items()
-                            if key not in ('x', 'u')}}
+        detail = end_detail(self, self.plant.truth(self.batch))
         self._reset_counts()
         return jsonable(detail)
 

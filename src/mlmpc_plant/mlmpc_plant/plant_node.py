@@ -41,7 +41,7 @@ from mlmpc_core.plants import make_plant
 from mlmpc_core.safe_input import parse_safe_input, safe_input
 from mlmpc_core.sequence import Drops, start_rejection
 from mlmpc_core.summary import jsonable
-from mlmpc_core.trajectory_stats import median_p99
+from mlmpc_core.run_end import end_detail
 from mlmpc_interfaces.msg import BatchEvent, ControlInput, Measurement
 from mlmpc_interfaces.srv import GetStatus, PlantCommand, StartBatch
 from mlmpc_ros import names, qos
@@ -55,10 +55,6 @@ from mlmpc_ros.spin import run_node
 from .phase_commands import PhaseCommands
 
 TIMING_MODES = ('lockstep', 'realtime')
-
-
-def latency_stats(latencies_ms: list[float]) -> dict:
-    return {**median_p99(latencies_ms), 'count': len(latencies_ms)}
 
 
 def phase_delay(phase: float, period: float, now: float) -> float:
@@ -303,19 +299,8 @@ class PlantNode(PhaseCommands, ManagedNode):
 
     def _end_batch(self) -> None:
         self._stop()
-        truth = self.plant.truth(self.batch)
         missed = self.missed
-        detail = {'loop_latency_ms': latency_stats(self.latencies_ms),
-                  'loop_latency_samples_ms': self.latencies_ms,
-                  'missed_samples': missed, 'rejected_inputs': self.rejected_inputs,
-                  'held_samples': self.held, 'late_inputs': self.late,
-                  'operator_held': self.operator_held,
-                  'phase_changes': self.phase.take_history(),
-                  'dropped': self.drops.take(),
-                  # the plant's own terms for the figures (never read by an estimator);
-                  # the state and input trajectories are in the samples already
-                  'truth': {key: np.asarray(value).tolist() for key, value in truth.items()
-                            if key not in ('x', 'u')}}
+        detail = end_detail(self, self.plant.truth(self.batch))
         self._event(BatchEvent.END, json.dumps(jsonable(detail)), missed)  # NaN -> null
         self.get_logger().info(f'batch {self.batch} attempt {self.attempt} done: missed '
                                f'{missed}, latency {detail["loop_latency_ms"]}')
