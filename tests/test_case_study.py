@@ -137,8 +137,10 @@ class InstalledIn(importlib.abc.MetaPathFinder):
         return importlib.machinery.PathFinder.find_spec(name, [self.folder])
 
     def find_distributions(self, context=None):
+        # importlib.metadata's own path finder: the importlib_metadata backport (which
+        # dask imports) deletes PathFinder.find_distributions from the stdlib's finder
         name = context.name if context is not None else None
-        return importlib.machinery.PathFinder.find_distributions(
+        return importlib.metadata.MetadataPathFinder.find_distributions(
             importlib.metadata.DistributionFinder.Context(name=name, path=[self.folder]))
 
 
