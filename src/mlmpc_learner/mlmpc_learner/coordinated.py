@@ -11,8 +11,6 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from mlmpc_core.coordination import BEAT_TOPIC, COORDINATOR, CoordinatorGate, read_beat
 from mlmpc_interfaces.msg import BatchEvent
 from mlmpc_interfaces.srv import PlantCommand
-from mlmpc_learner.service_call import ServiceCall
-from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.params import declare
 
@@ -31,16 +29,16 @@ def declare_coordinator(node) -> dict:
 
 
 class Coordinated:
-    def __init__(self, node, do):
-        """do(actions): the node carries out the supervisor's actions."""
-        self.node, self.do = node, do
+    def __init__(self, node, do, plant_command):
+        """do(actions): the node carries out the supervisor's actions; plant_command: the
+        learner's client of /plant/command (run_start's, which RESETs the plant)."""
+        self.node, self.do, self.plant_command = node, do, plant_command
         timeout_s = float(node.get_parameter('coordinator_timeout_s').value)
         self.gate = CoordinatorGate(timeout_s, time.monotonic())
         self.held = None  # the supervisor's step to the next run, while the coordinator is away
         # the site's beats carry the site's campaign id, a fleet unit's learner has its
         # unit's: the key alone tells a beat of this campaign
         self.beat_auth = CampaignAuth('', node.auth.key)
-        self.plant_command = ServiceCall(node, PlantCommand, names.PLANT_COMMAND)
         if timeout_s > 0:
             node.create_subscription(BatchEvent, BEAT_TOPIC, self._beat, BEAT_QOS)
 

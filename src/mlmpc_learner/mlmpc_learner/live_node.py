@@ -96,7 +96,7 @@ class LiveLearnerNode(ManagedNode):
         self.create_service(GetStatus, names.status_service('learner'), self.on_status)
         self.create_service(GetModel, names.GET_MODEL, self.on_get_model)
         self.ticks = TickTimer(self, self.on_tick)
-        self.coordinated = Coordinated(self, self._do)
+        self.coordinated = Coordinated(self, self._do, self.starter.reset_call)
         self.get_logger().info(f'learner: method {self.method}, {self.B} batches -> '
                                f'{self.out_dir}')
 
