@@ -3,6 +3,8 @@ the built workspace's (source scripts/env.sh)."""
 import os
 from pathlib import Path
 
+import pytest
+
 
 _domain_ctx = None
 
@@ -32,25 +34,79 @@ def pytest_unconfigure(config):
 
 
 # Files whose tests start node graphs and depend on timing (kills, stalls, cuts, the
-# wall clock, a browser): one unit of work, so they run one after another on one worker
-# and never two of them at once. Every other file is a unit of its own (its module
-# fixtures are computed once), spread over the other workers (`-n 2` in pytest.ini);
-# lockstep graph files (their numbers do not depend on timing) are among them.
+# wall clock, a browser): their timing-dependent tests are one unit of work, so they run
+# one after another on one worker and never two of them at once. Every other file is a
+# unit of its own (its module fixtures are computed once), spread over the other workers
+# (`-n 3` in pytest.ini); lockstep graph files (their numbers do not depend on timing) are
+# among them.
 SERIAL_GRAPH_FILES = {
     'test_faults.py', 'test_launcher_signals.py', 'test_lifecycle.py', 'test_diagnostics.py',
     'test_hmi.py', 'test_deployment.py', 'test_fleet.py', 'test_opcua.py',
     'test_opcua_phase.py', 'test_host_agents.py', 'test_phase_graph.py', 'test_opcua_fleet.py',
 }
+# The tests of those files that depend on no timing (plain Python, refusals, lockstep
+# numbers; no kill, cut, hold or wall clock): their file's own unit, beside the others.
+UNTIMED = {
+    'test_opcua.py': {
+        'test_stepper_takes_the_current_sample_and_refuses_a_passed_one',
+        'test_stepper_holds_the_safe_input_and_rejects_a_malformed_one',
+        'test_join_gives_whole_samples_in_order_with_the_events_around_them',
+        'test_users_are_hashed_in_a_0600_file_with_a_role_each',
+        'test_the_server_refuses_what_a_site_refuses_with_the_status_code',
+        'test_a_write_for_a_passed_sample_is_refused_and_counted_and_pv_has_history',
+        'test_another_implementation_node_opcua_connects_browses_reads_and_history_reads',
+        'test_lockstep_through_opcua_equals_the_ros_plant_and_offline',
+        'test_a_server_of_another_layout_through_a_tag_map',
+        'test_bad_input_is_one_line_with_the_status_code_exit_2_and_nothing_written'},
+    'test_opcua_fleet.py': {
+        'test_a_hosted_plant_is_the_gateway_where_its_units_config_has_opcua',
+        'test_two_units_on_one_object_are_refused_naming_them',
+        'test_a_fleet_of_two_through_one_server_equals_each_units_offline_run'},
+    'test_fleet.py': {
+        'test_a_fleet_gives_each_units_own_numbers',
+        'test_a_node_of_a_container_that_refuses_to_configure_is_named_with_its_reason'},
+    'test_lifecycle.py': {
+        'test_plan_configures_when_up_and_activates_in_order',
+        'test_plan_activates_nothing_before_every_node_is_configured',
+        'test_a_fleets_units_go_into_operation_one_after_the_other',
+        'test_plan_reports_a_refused_transition_and_a_node_that_never_comes_up',
+        'test_plan_asks_again_after_an_unanswered_call_and_brings_a_replacement_up_alone',
+        'test_plan_refuses_a_finalized_node',
+        'test_each_node_walks_its_lifecycle_and_a_bad_config_fails_configure',
+        'test_a_unit_container_serves_its_nodes_lifecycle_through_one_service',
+        'test_launcher_reports_a_node_that_refuses_to_configure'},
+}
 # The longest units, handed out first (longest first) so that no long file is left to
 # run alone at the end; the rest go in xdist's order (most tests first).
 LONG_FIRST = ('graph', 'test_rbd_campaign.py', 'test_ros_graph.py', 'test_learning_beyond.py',
               'test_reproduction.py', 'test_log_tools.py', 'test_case_cott_macchietto.py',
-              'test_studies_cluster.py', 'test_studies.py', 'test_fleet_plan.py')
+              'test_studies_cluster.py', 'test_studies.py', 'test_opcua.py', 'test_fleet_plan.py')
 
 
 def _unit(nodeid: str) -> str:
-    path = nodeid.split('::', 1)[0]
-    return 'graph' if Path(path).name in SERIAL_GRAPH_FILES else path
+    path, _, test = nodeid.partition('::')
+    name = Path(path).name
+    if name in SERIAL_GRAPH_FILES and test.split('[')[0] not in UNTIMED.get(name, ()):
+        return 'graph'
+    return path
+
+
+# The tests of the other files (and every process they start) run at this nice value, so
+# the node graphs of the files above get the cores first, as on an idle machine, while the
+# CPU-bound rest (offline campaigns, studies, lockstep graphs) takes what they leave.
+BACKGROUND_NICE = 10
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Each test's priority, set before its fixtures (its module's included) start."""
+    if 'PYTEST_XDIST_WORKER' not in os.environ:
+        return
+    nice = 0 if Path(item.nodeid.split('::')[0]).name in SERIAL_GRAPH_FILES else BACKGROUND_NICE
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError:  # no CAP_SYS_NICE: a worker can lower its priority, not raise it back
+        pass
 
 
 def pytest_xdist_make_scheduler(config, log):

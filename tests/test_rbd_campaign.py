@@ -1,5 +1,5 @@
-"""RBD campaign: config, the Eq. 26 LPV model in the core QP, Method 1 of the RBD, the
-15-batch campaign with initial-condition changes at batches 11 and 14 (Fig. 23)."""
+"""RBD campaign: config, the Eq. 26 LPV model in the core QP, Method 1 of the RBD, and
+Fig. 23's behaviour: learning, then a jump at each initial-condition change and recovery."""
 import json
 from pathlib import Path
 
@@ -86,16 +86,25 @@ def test_method1_rbd_recovers_plant_terms(one_batch):
     assert m2.batch == 2 and m2.theta_hat.shape == (K,)
 
 
+# config/rbd_m1.yaml's charge changes (batches 11 and 14, Fig. 23) moved to batches 6 and
+# 9 of a 10-batch campaign: Method 1 has converged by batch 5 (error_norm 2.18, against
+# 2.0-2.25 over batches 6-10 of the 15-batch campaign), so the same learning, jumps and
+# recoveries are checked with 5 fewer batches of the column (its costliest plant).
+SCHEDULE = ['batches=10', 'output.tracking_batches=[1, 2, 3, 5, 6, 7, 9, 10]',
+            'rbd.ic_schedule={6: {n_acid0: 22.0, n_glycol0: 22.0, n_water0: 1.0}, '
+            '9: {n_acid0: 19.0, n_glycol0: 19.0}}']
+FIRST, SECOND = 6, 9  # the batches of the charge changes
+
+
 @pytest.fixture(scope='module')
-def campaign15(shared):
-    """The campaign of config/rbd_m1.yaml as an offline run of it writes it: (its folder,
-    its entries)."""
-    return shared.campaign(CFG)
+def campaign10(shared):
+    """That campaign as an offline run of it writes it: (its folder, its entries)."""
+    return shared.campaign(CFG, *SCHEDULE)
 
 
-def test_campaign_outputs(campaign15):
-    out, entries = campaign15
-    assert [e['batch'] for e in entries] == list(range(1, 16))
+def test_campaign_outputs(campaign10):
+    out, entries = campaign10
+    assert [e['batch'] for e in entries] == list(range(1, 11))
     doc = json.loads((out / 'summary.json').read_text())
     assert doc['config']['plant']['kind'] == 'rbd'
     assert 'b_hat' in doc['batches'][1]
@@ -111,15 +120,15 @@ def test_campaign_outputs(campaign15):
         assert (out / name).read_bytes()[:8] == PNG_MAGIC, name
 
 
-def test_fifteen_batch_campaign_criteria(campaign15):
-    entries = campaign15[1]
-    e = [x['error_norm'] for x in entries]
-    assert len(e) == 15
-    assert e[0] > e[1] > e[2]  # falls over batches 1-3
-    # jumps at the initial-condition changes (batch 11, 14)
-    assert e[10] > 1.2 * e[9]
-    assert e[13] > 1.2 * e[12]
+def test_campaign_criteria(campaign10):
+    entries = campaign10[1]
+    e = {x['batch']: x['error_norm'] for x in entries}
+    assert len(e) == 10
+    assert e[1] > e[2] > e[3]  # falls over batches 1-3
+    # jumps at the initial-condition changes
+    assert e[FIRST] > 1.2 * e[FIRST - 1]
+    assert e[SECOND] > 1.2 * e[SECOND - 1]
     # back within 20 % of the pre-change level within 2 batches
-    assert min(e[11], e[12]) <= 1.2 * e[9]
-    assert e[14] <= 1.2 * e[12]
+    assert min(e[FIRST + 1], e[FIRST + 2]) <= 1.2 * e[FIRST - 1]
+    assert e[SECOND + 1] <= 1.2 * e[SECOND - 1]
     assert all(x['fallback_count'] == 0 for x in entries)

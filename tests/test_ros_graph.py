@@ -172,9 +172,11 @@ def test_rejected_update_keeps_the_old_model_and_the_campaign_goes_on(tmp_path):
 
 def test_rbd_campaign_through_the_graph_matches_offline(tmp_path):
     """plant.kind rbd: the column through the graph, with the learned input gain b_hat
-    carried by ModelUpdate, gives the offline numbers (2 of the 15 batches)."""
+    carried by ModelUpdate, gives the offline numbers (2 short batches of 30 samples: what
+    is compared does not depend on the batch's length)."""
     argv = [sys.executable, RUN_CAMPAIGN, '--config', str(ROOT / 'config' / 'rbd_m1.yaml'),
-            '--set', 'batches=2', '--set', 'output.figures=false', '--out', str(tmp_path / 'ros')]
+            '--set', 'batches=2', '--set', 'plant.batch_minutes=60', '--set',
+            'output.figures=false', '--out', str(tmp_path / 'ros')]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     ros = load_campaign(tmp_path / 'ros', trajectories=False)['batches']
