@@ -1,8 +1,9 @@
 """The coordinator (`mlmpc-campaign --deployment FILE --coordinate`): the lifecycle manager
 of a campaign whose nodes the hosts' agents start (host_agent.py). It starts nothing and
 reads no other host's files: it waits for the agents' beats and nodes, brings every node
-to active over DDS (lifecycle.py, as the launcher does), brings a replaced node up again
-(a PID that changed in its agent's beat), reports a host whose beats stop for
+to active over DDS and a replaced node up again (campaign_driver.CampaignDriver, as the
+single launcher does; here a replaced node is a PID that changed in its agent's beat),
+reports a host whose beats stop for
 `host_timeout_s`, counts the beats refused (another key, or none), and at the end shuts
 every node down through its lifecycle.
 
@@ -21,32 +22,25 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import time
 from dataclasses import replace
 from functools import partial
 from pathlib import Path
 
-import rclpy
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-
 from mlmpc_core.atomic import write_json
 from mlmpc_core.coordination import COORDINATOR, cut_runs
 from mlmpc_interfaces.msg import BatchEvent
-from mlmpc_ros import names
-from mlmpc_ros.executors import make_executor, spin_for
+from mlmpc_ros.executors import spin_for
 
 from .beats import Beats
-from .campaign import (LOOP_S, STOP_SIGNALS, CampaignFailed, GraphUnit, Interrupted,
-                       UnitFollower)
+from .campaign_driver import CampaignDriver, CampaignFailed, DriverState
 from .deployment import Deployment
 from .host_watch import HostWatch
 from .layout import layout
-from .lifecycle import LifecycleManager, TransitionFailed
-from .lifecycle_plan import UnitsInTurn
+from .ros_loop import LOOP_S, StopSignals, own_node
 from .run_folder import SUMMARY, provisioned_id
 from .site_units import site_auth
+from .unit_follower import GraphUnit, UnitFollower
 
 HOST_TIMEOUT_S = 5.0
 HOSTS = 'hosts.json'  # the hosts' record: lost, back, new agents, refused beats
@@ -97,9 +91,6 @@ def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
     signal."""
     out = Path(out)
     os.environ.update(deployment.host_env(os.environ), ROS_LOG_DIR=str(out / 'logs' / 'ros'))
-    if timeout_s is None:
-        timeout_s = 120.0 + 60.0 * max(int(u.cfg.batches) for u in units) \
-            * max(1.0, len(units) / 2)
     summaries = {u.name: _Summary(u.out_dir, u.campaign.campaign_id, u.resume) for u in units}
 
     def learned(unit, batch, n_batches, entry):
@@ -108,74 +99,52 @@ def coordinate(deployment: Deployment, units: list[GraphUnit], out, key_file, *,
             progress(unit, batch, n_batches, entry)
 
     procs = layout([u.name for u in units], nodes_per_process)
-    proc_named = {p.name: p for p in procs}
     watch = HostWatch({h: [p.name for p in procs if p.role in on]
                        for h, on in deployment.hosts.items()}, host_timeout_s)
-    stop: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
-                for sig in STOP_SIGNALS}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = Node('campaign_coordinator')
-    executor = make_executor()
-    executor.add_node(node)
-    started = time.monotonic()
     try:
-        followers = {u.name: UnitFollower(replace(u, progress=partial(learned, u.name)), node,
-                                          learner_here=False) for u in units}
-        replaced: list[str] = []
+        with StopSignals() as stop, own_node('campaign_coordinator') as (node, executor):
+            started = time.monotonic()
+            followers = {u.name: UnitFollower(replace(u, progress=partial(learned, u.name)),
+                                              node, learner_here=False) for u in units}
+            replaced: list[str] = []
 
-        def on_refused(host, why):
-            if watch.refuse(host) == 1:
-                notify(f'refused the beats of a host calling itself {host!r}: {why}')
+            def on_refused(host, why):
+                if watch.refuse(host) == 1:
+                    notify(f'refused the beats of a host calling itself {host!r}: {why}')
 
-        beats = Beats(node, site_auth(key_file), COORDINATOR,
-                      lambda doc: replaced.extend(watch.beat(doc, time.monotonic(),
-                                                             time.time())), on_refused,
-                      more={'timeout_s': host_timeout_s})
-        notify(f'coordinating campaign {provisioned_id(key_file)} over hosts '
-               f"{', '.join(deployment.hosts)}")
-        in_turn = UnitsInTurn(list(followers), lambda u: bool(followers[u].current['batch']
-                                                              or followers[u].done))
-        lifecycle = LifecycleManager(
-            node, [i for role in names.ROLES for p in procs if p.role == role
-                   for i in p.node_ids()], notify, gate=in_turn,
-            hosted_by={i: p.name for p in procs if p.container for i in p.node_ids()})
-        while not all(f.done for f in followers.values()):
-            if stop:
-                raise Interrupted(stop[0])
-            spin_for(executor, LOOP_S)
-            now = time.monotonic()
-            beats.poll(now, {})
-            if replaced:
-                notify(f"process(es) {', '.join(replaced)} replaced: bringing them up again")
-                lifecycle.restarted([i for p in dict.fromkeys(replaced)
-                                     for i in proc_named[p].node_ids()])
-                replaced.clear()
-            for host in watch.lost(now, time.time()):
-                why = f'host {host!r} lost: no beat for {host_timeout_s:g} s'
-                notify(why)
-                _cut(node, followers, host, [u for p in procs if p.role in
-                                             deployment.hosts[host] for u in p.units],
-                     why, notify)
-            try:
-                lifecycle.poll()
-            except TransitionFailed as exc:
-                raise CampaignFailed(f'{exc}; the campaign is stopped (the node\'s log is on '
-                                     f'its host)', exit_code=2) from exc
-            if now - started > timeout_s:
-                raise CampaignFailed(f'campaign not done after {timeout_s:.0f} s; hosts '
-                                     f'not heard: {watch.missing() or "none"}')
-        lifecycle.shutdown(executor)
-        for name, f in followers.items():
-            summaries[name].write(done={k: v for k, v in f.done.items() if k != 'entry'})
-        failed = {n: f.done['error'] for n, f in followers.items() if 'error' in f.done}
-        if failed:
-            raise CampaignFailed(f'learner(s) stopped the campaign: {failed}')
-        return watch.report()
+            beats = Beats(node, site_auth(key_file), COORDINATOR,
+                          lambda doc: replaced.extend(watch.beat(doc, time.monotonic(),
+                                                                 time.time())), on_refused,
+                          more={'timeout_s': host_timeout_s})
+            notify(f'coordinating campaign {provisioned_id(key_file)} over hosts '
+                   f"{', '.join(deployment.hosts)}")
+            driver = CampaignDriver(
+                node, followers, procs, notify, started=started, timeout_s=timeout_s,
+                node_log=lambda _n: " (the node's log is on its host)",
+                late=lambda: f'hosts not heard: {watch.missing() or "none"}')
+            while driver.state is not DriverState.DONE:
+                if stop:
+                    raise stop.interrupted()
+                spin_for(executor, LOOP_S)
+                now = time.monotonic()
+                beats.poll(now, {})
+                if replaced:
+                    notify(f"process(es) {', '.join(replaced)} replaced: bringing them up again")
+                    driver.restarted(replaced)
+                    replaced.clear()
+                for host in watch.lost(now, time.time()):
+                    why = f'host {host!r} lost: no beat for {host_timeout_s:g} s'
+                    notify(why)
+                    _cut(node, followers, host, [u for p in procs if p.role in
+                                                 deployment.hosts[host] for u in p.units],
+                         why, notify)
+                driver.poll(now)
+            driver.shutdown(executor)
+            for name, f in followers.items():
+                summaries[name].write(done={k: v for k, v in f.done.items() if k != 'entry'})
+            failed = {n: f.done['error'] for n, f in followers.items() if 'error' in f.done}
+            if failed:
+                raise CampaignFailed(f'learner(s) stopped the campaign: {failed}')
+            return watch.report()
     finally:
         write_json(out / HOSTS, watch.report())  # also what was heard before a stop
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)

@@ -1,5 +1,6 @@
 """A host agent (`mlmpc-host`): the nodes a deployment places on one host, started in this
-process tree and supervised with the launcher's restart policy (supervise.py).
+process tree and supervised with the launcher's restart policy (host_nodes.HostNodes, as
+the single launcher holds every host's).
 
 The agent keeps its host's own folder (`--out`): the node logs, logs/pids.json and
 logs/restarts.json, and, on the learner's host, the campaign's batch logs, trajectories
@@ -22,28 +23,23 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import time
+from functools import partial
 from pathlib import Path
 
-import rclpy
-from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-
 from mlmpc_core.coordination import COORDINATOR
-from mlmpc_ros.executors import make_executor, spin_for
+from mlmpc_ros.executors import spin_for
 
 from .beats import Beats
-from .campaign import (STOP_SIGNALS, GraphUnit, UnitFollower, in_progress, process_argv,
-                       report_restart)
 from .deployment import Deployment
+from .host_nodes import HostNodes, HostState, process_argv
 from .layout import layout
-from .processes import Children
+from .ros_loop import LOOP_S, StopSignals, own_node
 from .run_folder import provisioned_id
 from .site_units import site_auth
-from .supervise import BACKOFF_S, NotRestarted, Supervisor, wall_iso
+from .supervise import BACKOFF_S, NotRestarted
+from .unit_follower import GraphUnit, RestartReports, UnitFollower
 
-LOOP_S = 0.05
 # How long the nodes replaced at a rejoin wait to be announced for the plant's last START
 # (it comes with discovery: the plant's events are transient-local).
 ANNOUNCE_WAIT_S = 5.0
@@ -68,18 +64,10 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
     by_name = {u.name: u for u in units}
     procs = [p for p in layout(list(by_name), nodes_per_process)
              if deployment.host_of(p.role) == host]
-    proc_named = {p.name: p for p in procs}
     resume = all(u.resume for u in units)
     earlier = _pids_left(logs / 'pids.json')  # nodes that died with an earlier agent
     os.environ.update(deployment.host_env(os.environ), ROS_LOG_DIR=str(logs / 'ros'))
-    stop: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, _frame: stop.append(signum))
-                for sig in STOP_SIGNALS}
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = Node(f'mlmpc_host_{host}')
-    executor = make_executor()
-    executor.add_node(node)
-    try:
+    with StopSignals() as stop, own_node(f'mlmpc_host_{host}') as (node, executor):
         followers = {u.name: UnitFollower(u, node) for u in units}
         heard = {'coordinator': False, 'refused': set()}
         params = dict(node_params or {})
@@ -100,49 +88,31 @@ def run_agent(deployment: Deployment, host: str, units: list[GraphUnit], logs: P
         notify(f'host {host}: processes {", ".join(p.name for p in procs)}; campaign '
                f'{provisioned_id(key_file)}; waiting for its coordinator')
         logs.mkdir(parents=True, exist_ok=True)
-        with Children(logs, pids_file=logs / 'pids.json') as children:
-            supervisor = Supervisor(children, [p.name for p in procs], notify,
-                                    max_restarts=max_restarts, backoff_s=backoff_s,
-                                    done_on_zero=True)
-            running = False
-            while not (running and supervisor.all_finished()):
+        with HostNodes(procs, logs, notify, RestartReports(followers, node),
+                       max_restarts=max_restarts, backoff_s=backoff_s,
+                       done_on_zero=True) as nodes:
+            while nodes.state is not HostState.FINISHED:
                 if stop:
-                    return 130 if stop[0] == signal.SIGINT else 128 + stop[0]
+                    return stop.interrupted().exit_code
                 spin_for(executor, LOOP_S)
                 now = time.monotonic()
-                beats.poll(now, {n: c.pid for n, c in children.procs.items()})
-                if not running and heard['coordinator']:
-                    running = True
-                    banner = f'joined {wall_iso(time.time())}' if resume else None
-                    for proc in procs:
-                        children.start(proc.name, process_argv(proc, by_name, params, logs),
-                                       append=resume, banner=banner)
+                beats.poll(now, nodes.pids())
+                if nodes.state is HostState.WAITING:
+                    if not heard['coordinator']:
+                        continue
+                    nodes.start(partial(process_argv, units=by_name, params=params,
+                                        logs=logs), resume=resume, word='joined')
                     joined = now
-                if not running:
-                    continue
                 if earlier and (all(f.current['batch'] for f in followers.values())
                                 or now - joined > ANNOUNCE_WAIT_S):
-                    for proc in procs:  # in the batch the plant last started
-                        child = children.procs.get(proc.name)
-                        if proc.name in earlier and child is not None:
-                            report_restart(followers, node, proc, _replaced(
-                                earlier[proc.name], child.pid, in_progress(followers, proc)))
+                    nodes.replaced(earlier)  # in the batch the plant last started
                     earlier = {}
                 try:
-                    restarted, _ = supervisor.poll(
-                        now, lambda name: in_progress(followers, proc_named[name]))
+                    nodes.poll(now)
                 except NotRestarted as exc:
                     raise AgentFailed(str(exc), 2 if exc.config_error else 1) from exc
-                for name, record in restarted:
-                    report_restart(followers, node, proc_named[name], record)
             notify(f'host {host}: every node finalized; the campaign is over here')
             return 0
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def _pids_left(path: Path) -> dict:
@@ -150,11 +120,3 @@ def _pids_left(path: Path) -> dict:
         return {str(k): int(v) for k, v in json.loads(path.read_text()).items()}
     except (OSError, ValueError, AttributeError):
         return {}
-
-
-def _replaced(pid_old: int, pid_new: int, batches: dict) -> dict:
-    """The record of a node that died with the agent before this one (its exit code is
-    not known: -1), started again by this one."""
-    now = time.time()
-    return {'exit_code': -1, 'pid_old': pid_old, 'pid_new': pid_new, 'restart': 1,
-            'died_at_wall': now, 'restarted_at_wall': now, 'with_agent': True, **batches}

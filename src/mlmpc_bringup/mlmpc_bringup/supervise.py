@@ -1,8 +1,8 @@
 """The supervision of a set of children (processes.Children): which dead child is started
 again, when, and which is given up on (respawn.RestartPolicy). The one place the
-restart policy is applied, for the launcher (campaign.run_graph) and a host agent
-(host_agent.py) alike; what a restart means for the graph (lifecycle, records, events) is
-left to the caller."""
+restart policy is applied, for the processes of a host (host_nodes.HostNodes: the single
+launcher's and a host agent's alike); what a restart means for the graph (records,
+events, lifecycle) is left to the caller."""
 from __future__ import annotations
 
 import time
