@@ -24,6 +24,7 @@ from mlmpc_core.config import ConfigError, load_config
 from mlmpc_core.plants import io_sizes, make_plant
 from mlmpc_opcua.address_space import UnitIO, add_phase_methods, project_layout
 from mlmpc_opcua.certs import SERVER_URI
+from mlmpc_opcua.history import TagHistory
 from mlmpc_opcua.security import POLICIES, RequestService, SiteRuleset, SiteUsers, \
     validator
 from mlmpc_opcua.stepping import UnitStepper
@@ -101,6 +102,8 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
     await server.set_application_uri(SERVER_URI)
     server.set_force_server_timestamp(False)
     ns = await server.register_namespace(args.namespace)
+    history = TagHistory()
+    history.attach(server)
     runtimes, tag_of, requests = [], {}, {}
     for unit in range(1, args.units + 1):
         tags = await layout(server, ns, unit, io)
@@ -108,15 +111,14 @@ async def build(args, layout=project_layout) -> tuple[Server, list[UnitRuntime]]
             tags.update(await add_phase_methods(tags['Unit']))
         stepper = UnitStepper(own.get(unit, cfg), args.safe_input)
         rt = UnitRuntime(server, stepper, tags, args.timing, args.rate_factor,
-                         args.input_timeout_s, args.held_sample_s)
+                         args.input_timeout_s, args.held_sample_s, history)
         runtimes.append(rt)
         tag_of.update({node.nodeid: tag for tag, node in tags.items()})
         requests[tags['MV_Request'].nodeid] = rt
+        # by count (the running and the last batch), not by age: lockstep sample times
+        # are on a clock of their own
+        await history.historize([tags[t] for t in HISTORIZED], count=2 * (stepper.K + 1) + 8)
         await rt.stamp_initial_values(HISTORIZED)
-        await server.historize_node_data_change(
-            # by count (the running and the last batch), not by age: lockstep sample
-            # times are on a clock of their own
-            [tags[t] for t in HISTORIZED], period=None, count=2 * (stepper.K + 1) + 8)
     server.iserver.attribute_service = RequestService(server.iserver.aspace, requests)
     if args.insecure_loopback:
         server.set_security_policy([ua.SecurityPolicyType.NoSecurity])

@@ -19,6 +19,7 @@ import time
 
 from asyncua import Server, ua
 
+from mlmpc_opcua.history import TagHistory
 from mlmpc_opcua.stepping import INPUT_STATUS_NAMES, Refused, Sample, UnitStepper
 from mlmpc_opcua.tags import PHASE_METHODS
 
@@ -36,15 +37,27 @@ def _result(code: str, outputs: list[ua.Variant]) -> ua.CallMethodResult:
                                OutputArguments=outputs)
 
 
-def _dv(value, vtype, stamp) -> ua.DataValue:
-    return ua.DataValue(ua.Variant(value, vtype), SourceTimestamp=stamp,
-                        ServerTimestamp=dt.datetime.now(dt.timezone.utc))
+class Written(ua.DataValue):
+    """A value the unit wrote, never changed after: so its copy is itself. asyncua
+    deep-copies a written value for each monitored item of the node (against a writer
+    that changes it later), most of a write's cost."""
+    __slots__ = ()
+
+    def __deepcopy__(self, memo):
+        return self
+
+
+def _dv(value, vtype, stamp) -> Written:
+    return Written(ua.Variant(value, vtype), SourceTimestamp=stamp,
+                   ServerTimestamp=dt.datetime.now(dt.timezone.utc))
 
 
 class UnitRuntime:
     def __init__(self, server: Server, stepper: UnitStepper, tags: dict, timing: str,
-                 rate_factor: float, input_timeout_s: float, held_sample_s: float = 0.5):
+                 rate_factor: float, input_timeout_s: float, held_sample_s: float = 0.5,
+                 history: TagHistory | None = None):
         self.server, self.stepper, self.tags = server, stepper, tags
+        self.history = history if history is not None else TagHistory()
         self.timing, self.rate_factor, self.input_timeout_s = timing, rate_factor, \
             input_timeout_s
         self.held_sample_s = held_sample_s
@@ -64,10 +77,9 @@ class UnitRuntime:
         """The values a unit begins with carry EPOCH, before any sample's timestamp, so
         no reader takes them for a sample newer than the ones to come."""
         for tag in tags:
-            node = self.tags[tag]
-            dv = await node.read_data_value()
-            await self.server.write_attribute_value(node.nodeid, ua.DataValue(
-                dv.Value, SourceTimestamp=EPOCH, ServerTimestamp=EPOCH))
+            dv = await self.tags[tag].read_data_value()
+            await self._write_value(tag, Written(dv.Value, SourceTimestamp=EPOCH,
+                                                 ServerTimestamp=EPOCH))
 
     # --- time ---------------------------------------------------------------------------
     def _next_stamp(self) -> dt.datetime:
@@ -81,7 +93,12 @@ class UnitRuntime:
         return stamp
 
     async def _write(self, tag: str, value, vtype, stamp) -> None:
-        await self.server.write_attribute_value(self.tags[tag].nodeid, _dv(value, vtype, stamp))
+        await self._write_value(tag, _dv(value, vtype, stamp))
+
+    async def _write_value(self, tag: str, dv: Written) -> None:
+        nodeid = self.tags[tag].nodeid
+        await self.server.write_attribute_value(nodeid, dv)
+        await self.history.record(nodeid, dv)
 
     # --- what the unit publishes ----------------------------------------------------------
     async def _publish(self, s: Sample, event: tuple | None = None) -> None:
