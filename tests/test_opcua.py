@@ -33,7 +33,8 @@ from mlmpc_opcua.join import SampleJoin
 from mlmpc_opcua.roles import may_write
 from mlmpc_opcua.stepping import INPUT_FRESH, INPUT_HELD, INPUT_REJECTED, Refused, \
     UnitStepper
-from mlmpc_opcua.users import add_user, check_password, read_users
+from mlmpc_opcua import users as users_module
+from mlmpc_opcua.users import Logins, add_user, check_password, read_users
 from support.opcua_site import PlantServer, build_site, gateway_settings, script
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -122,6 +123,22 @@ def test_users_are_hashed_in_a_0600_file_with_a_role_each(tmp_path):
         read_users(path)
     assert may_write('controller', 'MV_Request') and not may_write('viewer', 'MV_Request')
     assert may_write('operator', 'StartBatch') and not may_write('operator', 'MV_Request')
+
+
+def test_a_login_that_passed_is_checked_again_without_a_scrypt_a_wrong_one_never(
+        tmp_path, monkeypatch):
+    path = tmp_path / 'users'
+    add_user(path, 'ctl', 'controller', 's3cret')
+    add_user(path, 'view', 'viewer', 'other')
+    hashes = []
+    scrypt = users_module._hash
+    monkeypatch.setattr(users_module, '_hash', lambda *a: hashes.append(a) or scrypt(*a))
+    logins = Logins(read_users(path))
+    assert [logins.role('ctl', 's3cret') for _ in range(3)] == ['controller'] * 3
+    assert len(hashes) == 1
+    assert logins.role('ctl', 'wrong') is None and logins.role('ctl', 'wrong') is None
+    assert logins.role('view', 's3cret') is None and logins.role(None, None) is None
+    assert len(hashes) == 4  # each wrong password its own scrypt
 
 
 # --- a real server ----------------------------------------------------------------------

@@ -13,7 +13,7 @@ from asyncua.server.address_space import AttributeService
 from asyncua.ua.ua_binary import struct_from_binary
 
 from mlmpc_opcua.roles import may_write
-from mlmpc_opcua.users import check_password, read_users
+from mlmpc_opcua.users import Logins, read_users
 
 POLICIES = [ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt,
             ua.SecurityPolicyType.Aes256Sha256RsaPss_SignAndEncrypt]
@@ -27,9 +27,10 @@ class SiteUsers:
 
     def __init__(self, path: Path):
         self.users = read_users(path)
+        self.logins = Logins(self.users)
 
     def get_user(self, iserver, username=None, password=None, certificate=None):
-        role = check_password(self.users, username, password)
+        role = self.logins.role(username, password)
         return None if role is None else User(role=UserRole.User, name=username)
 
     def role(self, user) -> str | None:

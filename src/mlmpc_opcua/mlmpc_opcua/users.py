@@ -64,6 +64,31 @@ def check_password(users: dict, name: str | None, password: str | None) -> str |
     return role if hmac.compare_digest(_hash(password, salt), digest) else None
 
 
+class Logins:
+    """check_password with its successes remembered, so a user's next login with the same
+    password costs one HMAC instead of a scrypt: the server checks logins on its one
+    loop, and a scrypt (deliberately slow, against guessing) there stalls every unit's
+    sampling; a fleet's gateways share a login. A wrong password is never remembered,
+    so each guess still costs a scrypt. What is kept is an HMAC under a key of this
+    process only, never the password."""
+
+    def __init__(self, users: dict):
+        self.users = users
+        self._key = os.urandom(32)
+        self._passed: dict[str, bytes] = {}  # name -> HMAC of the password that passed
+
+    def role(self, name: str | None, password: str | None) -> str | None:
+        if not name or password is None or name not in self.users:
+            return None
+        mac = hmac.new(self._key, password.encode(), 'sha256').digest()
+        if hmac.compare_digest(self._passed.get(name, b''), mac):
+            return self.users[name][0]
+        role = check_password(self.users, name, password)
+        if role is not None:
+            self._passed[name] = mac
+        return role
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog='mlmpc-opcua-users',
                                  description="add a user to the plant server's secrets file")
