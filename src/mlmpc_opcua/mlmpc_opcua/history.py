@@ -4,8 +4,8 @@ status differs from the tag's last one, the newest `count` per tag. HistoryRead 
 answers from that store.
 
 This is what asyncua's historize_node_data_change keeps (a server-side subscription with
-the StatusValue trigger), without that subscription: its monitored item made every write
-copy the value once more and notify once more."""
+the StatusValue trigger), without that subscription: its monitored item on every tag
+would make every write copy the value once more and notify once more."""
 from __future__ import annotations
 
 from asyncua import Server, ua
