@@ -57,7 +57,8 @@ UNTIMED = {
         'test_another_implementation_node_opcua_connects_browses_reads_and_history_reads',
         'test_lockstep_through_opcua_equals_the_ros_plant_and_offline',
         'test_a_server_of_another_layout_through_a_tag_map',
-        'test_bad_input_is_one_line_with_the_status_code_exit_2_and_nothing_written'},
+        'test_bad_input_is_one_line_with_the_status_code_exit_2_and_nothing_written',
+        'test_a_login_that_passed_is_checked_again_without_a_scrypt_a_wrong_one_never'},
     'test_opcua_fleet.py': {
         'test_a_hosted_plant_is_the_gateway_where_its_units_config_has_opcua',
         'test_two_units_on_one_object_are_refused_naming_them',
