@@ -33,16 +33,20 @@ def pytest_unconfigure(config):
         _domain_ctx.__exit__(None, None, None)
 
 
-# Files whose tests start node graphs and depend on timing (kills, stalls, cuts, the
-# wall clock, a browser): their timing-dependent tests are one unit of work, so they run
-# one after another on one worker and never two of them at once. Every other file is a
-# unit of its own (its module fixtures are computed once), spread over the other workers
-# (`-n 3` in pytest.ini); lockstep graph files (their numbers do not depend on timing) are
-# among them.
+# Files whose tests start node graphs and depend on timing: their timing-dependent tests
+# are a serial unit of work, so they run one after another on one worker and never two of
+# them at once. There are two such units: kills, stalls and cuts ('graph'), and the
+# wall-clock batches an operator or a browser acts on ('graph_clock': mostly waiting,
+# they take little CPU), which may run beside each other. Every other file is a unit of
+# its own (its module fixtures are computed once), spread over the workers (`-n 3` in
+# pytest.ini); lockstep graph files (their numbers do not depend on timing) are among them.
 SERIAL_GRAPH_FILES = {
-    'test_faults.py', 'test_launcher_signals.py', 'test_lifecycle.py', 'test_diagnostics.py',
-    'test_hmi.py', 'test_deployment.py', 'test_fleet.py', 'test_opcua.py',
-    'test_opcua_phase.py', 'test_host_agents.py', 'test_phase_graph.py', 'test_opcua_fleet.py',
+    'test_faults.py': 'graph', 'test_launcher_signals.py': 'graph',
+    'test_lifecycle.py': 'graph', 'test_deployment.py': 'graph', 'test_fleet.py': 'graph',
+    'test_opcua.py': 'graph', 'test_opcua_phase.py': 'graph', 'test_host_agents.py': 'graph',
+    'test_opcua_fleet.py': 'graph',
+    'test_hmi.py': 'graph_clock', 'test_phase_graph.py': 'graph_clock',
+    'test_diagnostics.py': 'graph_clock',
 }
 # The tests of those files that depend on no timing (plain Python, refusals, lockstep
 # numbers; no kill, cut, hold or wall clock): their file's own unit, beside the others.
@@ -63,6 +67,13 @@ UNTIMED = {
         'test_a_hosted_plant_is_the_gateway_where_its_units_config_has_opcua',
         'test_two_units_on_one_object_are_refused_naming_them',
         'test_a_fleet_of_two_through_one_server_equals_each_units_offline_run'},
+    'test_deployment.py': {
+        'test_a_bad_deployment_is_refused_by_name',
+        'test_static_discovery_lists_every_host_and_no_multicast',
+        'test_a_serving_host_runs_no_node_has_the_first_address_and_no_dds',
+        'test_hosts_of_a_killed_launcher_are_removed_by_the_next_run',
+        'test_three_hosts_give_the_one_host_numbers',
+        'test_a_fleet_on_three_hosts_gives_each_units_own_numbers'},
     'test_fleet.py': {
         'test_a_fleet_gives_each_units_own_numbers',
         'test_a_node_of_a_container_that_refuses_to_configure_is_named_with_its_reason'},
@@ -79,8 +90,8 @@ UNTIMED = {
 }
 # The longest units, handed out first (longest first) so that no long file is left to
 # run alone at the end; the rest go in xdist's order (most tests first).
-LONG_FIRST = ('graph', 'test_rbd_campaign.py', 'test_ros_graph.py', 'test_learning_beyond.py',
-              'test_reproduction.py', 'test_log_tools.py', 'test_case_cott_macchietto.py',
+LONG_FIRST = ('graph', 'test_rbd_campaign.py', 'graph_clock', 'test_ros_graph.py',
+              'test_learning_beyond.py', 'test_reproduction.py', 'test_log_tools.py', 'test_case_cott_macchietto.py',
               'test_studies_cluster.py', 'test_studies.py', 'test_opcua.py', 'test_fleet_plan.py')
 
 
@@ -88,7 +99,7 @@ def _unit(nodeid: str) -> str:
     path, _, test = nodeid.partition('::')
     name = Path(path).name
     if name in SERIAL_GRAPH_FILES and test.split('[')[0] not in UNTIMED.get(name, ()):
-        return 'graph'
+        return SERIAL_GRAPH_FILES[name]
     return path
 
 
