@@ -1,5 +1,5 @@
 # Batch reactor (Eq. 15), Method 3 (Eq. 21) with the best trial of
-#   mlmpc-study tune studies/tune_m3_wide.yaml --out runs/tune_m3_wide
+#   mlmpc-study tune studies/tune_m3_wide.yaml --out runs/tune_m3_wide --trials 12
 # (trial 6 of 12; objective: mean error_norm of batches 2-6 over training seeds 0-2;
 # held-out check and figures: docs/STUDIES.md "Tuning").
 # Only keys that differ from mlmpc_core.config.DEFAULTS.
