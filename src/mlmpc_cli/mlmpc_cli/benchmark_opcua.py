@@ -6,10 +6,13 @@ received; plant server, PV written -> MV_Request received (so it includes the OP
 subscription's publishing and the gateway, both ways). With --fleet N: instead, a fleet of
 N units through one plant server of N units (each gateway on its own unit object, hosted
 in unit containers): missed samples and loop latency per unit and over all units, the CPU
-model and the load average. Needs `source scripts/env.sh`.
+model and the load average. With --lockstep: the whole default campaign (every batch of
+its config) in lockstep through the ROS plant, through OPC UA, and offline; each batch's
+error_norm and the largest relative difference between them. Needs `source scripts/env.sh`.
 
     mlmpc-benchmark-opcua [--rate-factor 48] [--batches 1] [--fleet N] [--keep DIR]
         [--set key=value]
+    mlmpc-benchmark-opcua --lockstep [--set key=value]
 """
 import argparse
 import os
@@ -20,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mlmpc_core.campaign import run_offline
+from mlmpc_core.config import load_config
 from mlmpc_core.summary import load_campaign
 
 from .benchmark_graph import latencies_from_logs
@@ -37,10 +42,12 @@ def cpu_model() -> str:
     return f'{model}, {os.cpu_count()} cores'
 
 
-def campaign(out: Path, sets: list[str], rate: float, *options: str) -> Path:
-    argv = [*CAMPAIGN, '--out', str(out), *options,
-            '--config', str(default_config()), '--timing', 'realtime', '--rate-factor', str(rate),
-            *[a for s in sets for a in ('--set', s)]]
+def campaign(out: Path, sets: list[str], rate: float | None, *options: str) -> Path:
+    """A graph campaign of the default config: real time at `rate`, or lockstep (None)."""
+    timing = ['--timing', 'lockstep'] if rate is None else \
+        ['--timing', 'realtime', '--rate-factor', str(rate)]
+    argv = [*CAMPAIGN, '--out', str(out), *options, '--config', str(default_config()),
+            *timing, *[a for s in sets for a in ('--set', s)]]
     proc = subprocess.run(argv, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f'campaign failed ({out}):\n{proc.stdout}\n{proc.stderr}')
@@ -83,23 +90,60 @@ def fleet(tmp: Path, site_tools, site: Path, n: int, sets: list[str], rate: floa
     return 0
 
 
+def error_norms(out: Path) -> list[float]:
+    return [b['error_norm'] for b in load_campaign(out, trajectories=False)['batches']]
+
+
+def lockstep(tmp: Path, site_tools, site: Path, sets: list[str]) -> int:
+    """The campaign through the ROS plant, through OPC UA and offline: equal to 1e-9?"""
+    server_sets = [a for s in sets for a in ('--set', s)]
+    ros = error_norms(campaign(tmp / 'ros', sets, None))
+    with site_tools.PlantServer(site, default_config(), *server_sets) as server:
+        opcua = error_norms(campaign(tmp / 'opcua',
+                                     sets + site_tools.gateway_settings(site, server.endpoint),
+                                     None))
+    offline = [b['error_norm'] for b in
+               run_offline(load_config(tmp / 'ros' / 'config.yaml'), tmp / 'offline')]
+    if not len(ros) == len(opcua) == len(offline):
+        sys.exit(f'batches differ: ROS plant {len(ros)}, OPC UA {len(opcua)}, '
+                 f'offline {len(offline)}')
+    print('batch  ROS plant          OPC UA             offline')
+    for k, row_ in enumerate(zip(ros, opcua, offline), start=1):
+        print(f'{k:5d}  ' + '  '.join(f'{e:<17.12g}' for e in row_))
+    worst = max(abs(a - b) / abs(b) for r in zip(ros, opcua, offline)
+                for a, b in ((r[0], r[1]), (r[1], r[2]), (r[0], r[2])))
+    missed = sum(b['missed_samples'] for b in load_campaign(tmp / 'opcua',
+                                                            trajectories=False)['batches'])
+    print(f'{len(ros)} batches in lockstep; largest relative difference {worst:.2e} '
+          f'({"within" if worst <= 1e-9 else "NOT within"} 1e-9); OPC UA missed {missed}; '
+          f'{cpu_model()}')
+    return 0 if worst <= 1e-9 else 1
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--rate-factor', type=float, default=48.0)
-    ap.add_argument('--batches', type=int, default=1)
+    ap.add_argument('--batches', type=int, default=None,
+                    help='batches (default 1; --lockstep: the config\'s)')
     ap.add_argument('--fleet', type=int, metavar='N',
                     help='N units through one server (instead of the one-unit comparison)')
+    ap.add_argument('--lockstep', action='store_true',
+                    help='the whole campaign in lockstep: ROS plant, OPC UA and offline equal?')
     ap.add_argument('--set', action='append', default=[])
     ap.add_argument('--keep', type=Path, metavar='DIR',
                     help='run in DIR (new) and keep it: the logs, batch logs, summaries')
     args = ap.parse_args(argv)
-    sets = [f'batches={args.batches}', 'output.figures=false', *args.set]
+    batches = args.batches if args.batches is not None or args.lockstep else 1
+    sets = ([] if batches is None else [f'batches={batches}']) + \
+        ['output.figures=false', *args.set]
     if args.keep is not None:
         args.keep.mkdir(parents=True)
     with tempfile.TemporaryDirectory(prefix='bench_opcua_') as tmp:
         tmp = args.keep.resolve() if args.keep is not None else Path(tmp)
         site_tools = test_module('support/opcua_site.py', 'support.opcua_site')
         site = site_tools.build_site(tmp / 'site')
+        if args.lockstep:
+            return lockstep(tmp, site_tools, site, sets)
         if args.fleet is not None:
             return fleet(tmp, site_tools, site, args.fleet, sets, args.rate_factor)
         ros = figures(campaign(tmp / 'ros', sets, args.rate_factor))
