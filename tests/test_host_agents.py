@@ -165,6 +165,12 @@ def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
             assert math.isclose(e[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, e, o)
 
 
+# Batches of 800 samples: a lockstep batch takes about 2 s on the fastest computer this
+# ran on (400 samples took 1 s there), so a fault timed from a batch's start lands inside
+# it, and a 1 s host timeout ends before it does.
+LONG_BATCH = 'plant.batch_minutes=160.0'
+
+
 def _start_site(site: Site, *sets: str, host_timeout: str | None = None) -> None:
     for host in site.deployment.hosts:
         site.agent(host, *sets)
@@ -252,7 +258,7 @@ def test_the_control_agent_killed_mid_batch_and_started_again(site, tmp_path):
     attempt, the new MPC is brought up and the batch runs again, as after a node's death:
     the campaign completes, the cut batch is recorded with its faults, and every batch,
     the one run again too, has the offline loop's numbers."""
-    sets = ('plant.batch_minutes=80.0',)  # whole batches: the kill lands mid-batch
+    sets = (LONG_BATCH,)  # the kill lands mid-batch
     _start_site(site, *sets, host_timeout='3')
     _in_batch_2(site)
     [mpc] = site.pids('control').values()
@@ -310,7 +316,7 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     coordinator is heard; `--coordinate --resume` on the coordinator's folder (its config)
     sees the campaign to its end and shuts every node down: the summary from the graph's
     events has every batch, with the numbers of the offline loop."""
-    sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
+    sets = (LONG_BATCH,)  # the learner is still in batch 2 when the coordinator times out
     _start_site(site, *sets, host_timeout='1')
     summary = site.folder('coordinator') / 'summary.json'
     site.wait_for('batch 1 in the coordinator\'s summary',
@@ -355,7 +361,7 @@ def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
     fleet = tmp_path / 'fleet.yaml'  # on the site's hosts: the same names
     fleet.write_text(FLEET_ON_HOSTS.read_text() + '  unit_config:\n    unit_01: {batches: 1}\n')
     site.file, site.deployment = str(fleet), load(str(fleet), list(ROLES))
-    sets = ('plant.batch_minutes=80.0',)  # batches longer than the host timeout
+    sets = (LONG_BATCH,)  # unit_02 still runs when the coordinator times out
     _start_site(site, *sets, host_timeout='1')
     spec = site.deployment.fleet
     plans = plan_fleet(None, ['batches=3', *SHORT, *sets], spec.units, seed=spec.seed,

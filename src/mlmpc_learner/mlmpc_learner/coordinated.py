@@ -14,10 +14,13 @@ from mlmpc_interfaces.srv import PlantCommand
 from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.params import declare
 
-# Only the latest beat matters: best effort, so a beat after a cut link is delivered at
-# once (a reliable reader holds it back until the lost ones are repaired, measured: more
-# than 5 s after a 3 s cut), and a late joiner gets none from before it came.
-BEAT_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Best effort, so a beat after a cut link is delivered at once (a reliable reader holds
+# it back until the lost ones are repaired, measured: more than 5 s after a 3 s cut), and
+# a late joiner gets none from before it came. Every host beats on the one topic, and a
+# reader takes one beat per wake-up: a depth of 1 let one host's beat overwrite another's
+# not yet taken, and a busy coordinator took two such losses in a row for a host lost
+# (seen with a 1 s host timeout). 64 holds every host's beats between two takes.
+BEAT_QOS = QoSProfile(depth=64, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 def declare_coordinator(node) -> dict:

@@ -6,6 +6,7 @@ import gc
 import os
 import signal
 import sys
+import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
@@ -19,6 +20,10 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # How often the loop gets back to Python: bounds the delay of a signal and of the
 # parent check.
 POLL_S = 0.25
+# How long a process whose nodes are all finalized goes on serving before it ends: the
+# answer to the transition that finalized the last one is still on its way to the caller
+# (an answer sent in the instant the process tears down its DDS entities can be lost).
+LINGER_S = 0.5
 
 
 def run_node(node_class, args=None) -> int:
@@ -65,9 +70,11 @@ def run_nodes(factories, args=None, serve=None) -> int:
                 _close(nodes)
                 return 2
         servers = [] if serve is None else [serve(nodes)]
-        _spin(nodes + servers, lambda: (not stop and os.getppid() == parent
-                                        and not all(getattr(n, 'finalized', False)
-                                                    for n in nodes)))
+
+        def finalized():
+            return all(getattr(n, 'finalized', False) for n in nodes)
+        _spin(nodes + servers, lambda: not stop and os.getppid() == parent and not finalized(),
+              linger=lambda: not stop and finalized())
         return 0
     except KeyboardInterrupt:  # a stop signal while the nodes were being built
         return 0
@@ -99,8 +106,9 @@ def _close(nodes, executor=None) -> None:
             node.destroy_node()
 
 
-def _spin(nodes, keep_going) -> None:
-    """spin_once in a loop, so the signal handlers and the parent check get to run."""
+def _spin(nodes, keep_going, linger=lambda: False) -> None:
+    """spin_once in a loop, so the signal handlers and the parent check get to run; then,
+    if linger(), LINGER_S more."""
     # Everything built so far (imports, the plant, the QP) lives as long as the nodes:
     # moving it out of the collector's reach keeps full collections, and their pauses
     # of milliseconds, out of the per-sample loop.
@@ -112,6 +120,10 @@ def _spin(nodes, keep_going) -> None:
             executor.add_node(node)
         while keep_going() and rclpy.ok():
             executor.spin_once(timeout_sec=POLL_S)
+        if linger():
+            end = time.monotonic() + LINGER_S
+            while time.monotonic() < end and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
     except ExternalShutdownException:
         pass
     finally:
