@@ -20,9 +20,9 @@ STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # How often the loop gets back to Python: bounds the delay of a signal and of the
 # parent check.
 POLL_S = 0.25
-# How long a process whose nodes are all finalized goes on serving before it ends: the
-# answer to the transition that finalized the last one is still on its way to the caller
-# (an answer sent in the instant the process tears down its DDS entities can be lost).
+# How long a process whose nodes are all finalized waits before it tears down its DDS
+# entities: the answer to the transition that finalized the last one may still be on its
+# way to the caller (an answer sent in the instant the process ends can be lost).
 LINGER_S = 0.5
 
 
@@ -108,7 +108,7 @@ def _close(nodes, executor=None) -> None:
 
 def _spin(nodes, keep_going, linger=lambda: False) -> None:
     """spin_once in a loop, so the signal handlers and the parent check get to run; then,
-    if linger(), LINGER_S more."""
+    if linger(), wait LINGER_S before the nodes are destroyed."""
     # Everything built so far (imports, the plant, the QP) lives as long as the nodes:
     # moving it out of the collector's reach keeps full collections, and their pauses
     # of milliseconds, out of the per-sample loop.
@@ -120,10 +120,8 @@ def _spin(nodes, keep_going, linger=lambda: False) -> None:
             executor.add_node(node)
         while keep_going() and rclpy.ok():
             executor.spin_once(timeout_sec=POLL_S)
-        if linger():
-            end = time.monotonic() + LINGER_S
-            while time.monotonic() < end and rclpy.ok():
-                executor.spin_once(timeout_sec=0.05)
+        if linger():  # DDS's own threads deliver (and repair) the answer meanwhile
+            time.sleep(LINGER_S)
     except ExternalShutdownException:
         pass
     finally:
