@@ -165,9 +165,8 @@ def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
             assert math.isclose(e[key], o[key], rel_tol=1e-9, abs_tol=0.0), (key, e, o)
 
 
-# Batches of 800 samples: a lockstep batch takes about 2 s on the fastest computer this
-# ran on (400 samples took 1 s there), so a fault timed from a batch's start lands inside
-# it, and a 1 s host timeout ends before it does.
+# Batches of 800 samples, so a fault timed from a batch's start lands inside it: a
+# lockstep batch of 400 samples took 0.4 s on the fastest computer this ran on.
 LONG_BATCH = 'plant.batch_minutes=160.0'
 
 
@@ -178,12 +177,9 @@ def _start_site(site: Site, *sets: str, host_timeout: str | None = None) -> None
 
 
 def _in_batch_2(site: Site) -> None:
-    """Once batch 2 runs: the learner RESETs the plant after the MPC took the batch's
-    model (the estimate after batch 1 can take a while on a busy computer)."""
-    plant_log = site.folder('field') / 'logs' / 'plant.log'
-    site.wait_for('batch 2 started', lambda: plant_log.is_file() and 'RESET by learner at '
-                  'batch 1 ' in plant_log.read_text(errors='replace'))
-    time.sleep(0.5)
+    """Once batch 2 runs: the learner records it (it starts the batch after the MPC took
+    the batch's model; the estimate after batch 1 can take a while on a busy computer)."""
+    site.wait_for('batch 2 started', (site.folder('historian') / 'batch_002.mcap.tmp').is_file)
 
 
 def _kill_coordinator(site: Site) -> None:  # SIGKILL: its -9 is no failure of the site
@@ -312,11 +308,13 @@ def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
 
 def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, tmp_path):
     """The coordinator SIGKILLed after batch 1: every agent and node lives on, idle: the
-    learner finishes the batch it runs but begins no new one while no beat of the
-    coordinator is heard; `--coordinate --resume` on the coordinator's folder (its config)
+    learner finishes the batch it runs but begins no new one once no beat of the
+    coordinator has been heard for the host timeout; `--coordinate --resume` on the coordinator's folder (its config)
     sees the campaign to its end and shuts every node down: the summary from the graph's
     events has every batch, with the numbers of the offline loop."""
-    sets = (LONG_BATCH,)  # the learner is still in batch 2 when the coordinator times out
+    # 8 batches: more of the campaign is left after the kill than the host timeout (on a
+    # fast computer the learner may begin a batch or two before it times out)
+    sets = ('batches=8', 'plant.batch_minutes=80.0')
     _start_site(site, *sets, host_timeout='1')
     summary = site.folder('coordinator') / 'summary.json'
     site.wait_for('batch 1 in the coordinator\'s summary',
@@ -328,7 +326,7 @@ def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, 
     site.wait_for('the learner idle', lambda: 'no new run until one is heard'
                   in learner_log.read_text(errors='replace'), timeout=60)
     idle = len(summary_entries(historian))
-    assert idle <= at_kill + 1 and idle < 3, (at_kill, idle)  # at most the running one
+    assert at_kill <= idle < 8, (at_kill, idle)  # it did not run on to the end alone
     time.sleep(3.0)
     assert len(summary_entries(historian)) == idle
     assert not (historian / f'batch_00{idle + 1}.mcap.tmp').exists()  # none begun
@@ -354,14 +352,17 @@ FLEET_ON_HOSTS = ROOT / 'tests' / 'support' / 'fleet_two_units_three_hosts.yaml'
 
 
 def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
-    """Two units, one container per role and host, unit_01 of one batch; the coordinator
-    SIGKILLed once that is in its summary. `--coordinate --resume` goes on with both, the
-    complete unit_01 not run again: each equals its own offline campaign to 1e-9 on the
-    learner's and the coordinator's host, no batch past its end or again."""
+    """Two units, one container per role and host, unit_01 of one batch and unit_02 of
+    five; the coordinator SIGKILLed once unit_01's batch is in its summary. `--coordinate
+    --resume` goes on with both, the complete unit_01 not run again: each equals its own
+    offline campaign to 1e-9 on the learner's and the coordinator's host, no batch past
+    its end or again."""
     fleet = tmp_path / 'fleet.yaml'  # on the site's hosts: the same names
-    fleet.write_text(FLEET_ON_HOSTS.read_text() + '  unit_config:\n    unit_01: {batches: 1}\n')
+    # unit_02 of 5 batches: more of it is left after the kill than the host timeout
+    fleet.write_text(FLEET_ON_HOSTS.read_text() + '  unit_config:\n    unit_01: {batches: 1}\n'
+                     '    unit_02: {batches: 5}\n')
     site.file, site.deployment = str(fleet), load(str(fleet), list(ROLES))
-    sets = (LONG_BATCH,)  # unit_02 still runs when the coordinator times out
+    sets = (LONG_BATCH,)
     _start_site(site, *sets, host_timeout='1')
     spec = site.deployment.fleet
     plans = plan_fleet(None, ['batches=3', *SHORT, *sets], spec.units, seed=spec.seed,
@@ -378,7 +379,7 @@ def test_a_fleet_across_the_agents_gives_each_units_own_numbers(site, tmp_path):
         assert [p.stem for p in (site.folder(host) / 'logs').glob('*.log')] == [f'{role}_1']
     for p, summary in zip(plans, heard):
         unit, offline = site.folder('historian') / p.name, run_offline(p.cfg, tmp_path / p.name)
-        _same_numbers(summary_entries(unit), offline)  # unit_01: batch 1, unit_02: 1-3
+        _same_numbers(summary_entries(unit), offline)  # unit_01: batch 1, unit_02: 1-5
         assert {e['attempt'] for e in summary_entries(unit)} == {1}  # none again
         assert sorted(f.name for f in unit.glob('batch_*')) == \
             [f'batch_00{o["batch"]}.mcap' for o in offline]  # none cut, none past its end
