@@ -166,7 +166,7 @@ def _same_numbers(entries: list[dict], offline: list[dict]) -> None:
 
 
 # Batches of 800 samples, so a fault timed from a batch's start lands inside it: a
-# lockstep batch of 400 samples took 0.4 s on the fastest computer this ran on.
+# lockstep batch of 400 samples took 0.45 s on the fastest computer this ran on.
 LONG_BATCH = 'plant.batch_minutes=160.0'
 
 
@@ -177,9 +177,13 @@ def _start_site(site: Site, *sets: str, host_timeout: str | None = None) -> None
 
 
 def _in_batch_2(site: Site) -> None:
-    """Once batch 2 runs: the learner records it (it starts the batch after the MPC took
-    the batch's model; the estimate after batch 1 can take a while on a busy computer)."""
-    site.wait_for('batch 2 started', (site.folder('historian') / 'batch_002.mcap.tmp').is_file)
+    """Once batch 2 runs: the learner RESETs the plant after the MPC took the batch's
+    model (the estimate after batch 1 can take a while on a busy computer), then STARTs
+    it, one service call later."""
+    plant_log = site.folder('field') / 'logs' / 'plant.log'
+    site.wait_for('batch 2 started', lambda: plant_log.is_file() and 'RESET by learner at '
+                  'batch 1 ' in plant_log.read_text(errors='replace'))
+    time.sleep(0.2)
 
 
 def _kill_coordinator(site: Site) -> None:  # SIGKILL: its -9 is no failure of the site
@@ -287,7 +291,7 @@ def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
     """The control host's link down for 3 s in batch 2: no host is lost (the beats come
     back within host_timeout_s), the plant holds its input and marks those samples, and
     the campaign completes with the undisturbed numbers before the cut."""
-    sets = ('plant.batch_minutes=80.0',)
+    sets = (LONG_BATCH,)  # the cut lands mid-batch
     _start_site(site, *sets)
     _in_batch_2(site)
     veth = site.hosts.hosts['control'].veth
