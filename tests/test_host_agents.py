@@ -313,9 +313,10 @@ def test_the_control_host_cut_off_for_3_s_mid_batch(site, tmp_path):
 def test_a_killed_coordinator_leaves_the_nodes_alive_and_resume_completes(site, tmp_path):
     """The coordinator SIGKILLed after batch 1: every agent and node lives on, idle: the
     learner finishes the batch it runs but begins no new one once no beat of the
-    coordinator has been heard for the host timeout; `--coordinate --resume` on the coordinator's folder (its config)
-    sees the campaign to its end and shuts every node down: the summary from the graph's
-    events has every batch, with the numbers of the offline loop."""
+    coordinator has been heard for the host timeout; `--coordinate --resume` on the
+    coordinator's folder (its config) sees the campaign to its end and shuts every node
+    down: the summary from the graph's events has every batch, with the numbers of the
+    offline loop."""
     # 8 batches: more of the campaign is left after the kill than the host timeout (on a
     # fast computer the learner may begin a batch or two before it times out)
     sets = ('batches=8', 'plant.batch_minutes=80.0')
