@@ -52,6 +52,11 @@ B = 3  # batches of the fault runs; the hit batch is 2
 B_STRAYS = 5  # the stray peer strikes around the first batch after it is wired
 HIT_BATCH, HIT_SAMPLE = 2, 10  # what this process hears may lag the plant on a busy machine
 PARAMS = {'plant': {'input_timeout_s': 1.0, 'min_measurement_subscribers': 3}}
+# The runs a fault hits mid-batch have batches of 200 samples: the fault is timed by the
+# measurements this process hears, which lag the plant by several samples, and a lockstep
+# batch of 40 samples took under 40 ms on the fastest computer this ran on.
+K_HIT = 200
+HIT_SETS = ('plant.batch_minutes=40.0',)
 
 
 @pytest.fixture(scope='module')
@@ -71,6 +76,17 @@ def baseline(tmp_path_factory, watcher):
     for e in entries:  # nothing happened, and the record says so
         assert (e['attempt'], e['faults'], e['degraded'], e['dropped'], e['missed_samples']) \
             == (1, [], False, {}, 0), e
+    return {e['batch']: e['error_norm'] for e in entries}
+
+
+@pytest.fixture(scope='module')
+def hit_baseline(tmp_path_factory, watcher):
+    """The undisturbed run of the fault runs' length (HIT_SETS): B batches."""
+    out = tmp_path_factory.mktemp('hit_baseline') / 'run'
+    _run_to_end(Campaign(out, batches=B, params=PARAMS, sets=HIT_SETS))
+    entries = summary_entries(out)
+    assert [(e['batch'], e['attempt'], e['faults']) for e in entries] == \
+        [(b, 1, []) for b in range(1, B + 1)]
     return {e['batch']: e['error_norm'] for e in entries}
 
 
@@ -96,17 +112,17 @@ def _signed_messages(path: Path, topic: str, cls) -> list:
                 make_reader(fh).iter_messages(topics=[topic])]
 
 
-def _assert_complete_logs(out: Path, batches: int) -> None:
-    """Every batch_NNN.mcap holds one measurement per sample 0..K of the run its summary
+def _assert_complete_logs(out: Path, batches: int, k: int = K) -> None:
+    """Every batch_NNN.mcap holds one measurement per sample 0..k of the run its summary
     entry names, each signed with the campaign key, and no batch log is left unfinished."""
     cid = campaign_id(out)
     auth = CampaignAuth.from_files(cid, str(out / 'campaign.key'))
     entries = {e['batch']: e for e in summary_entries(out)}
     for b in range(1, batches + 1):
         meas = _signed_messages(out / f'batch_{b:03d}.mcap', names.MEASUREMENT, Measurement)
-        assert [m.sample for m in meas] == list(range(K + 1)), b
+        assert [m.sample for m in meas] == list(range(k + 1)), b
         assert {(m.batch, m.attempt) for m in meas} == {(b, entries[b]['attempt'])}, b
-        assert [auth.rejection(m) for m in meas] == [''] * (K + 1), b
+        assert [auth.rejection(m) for m in meas] == [''] * (k + 1), b
     assert not list(out.glob('batch_[0-9][0-9][0-9].mcap.tmp')), sorted(
         p.name for p in out.iterdir())
 
@@ -127,7 +143,7 @@ def _run_to_end(run: Campaign, wait_s: float = 120) -> None:
 def _killed_run(watcher, out, node: str, wait_s: float, *options):
     """A campaign into `out` whose `node` is SIGKILLed at HIT_BATCH, HIT_SAMPLE: (the run,
     the killed PID, the sample heard as it died, the launcher's exit code)."""
-    run = Campaign(out, *options, batches=B, params=PARAMS)
+    run = Campaign(out, *options, batches=B, params=PARAMS, sets=HIT_SETS)
     try:
         pid, heard, _ = kill_node_at(watcher, run, node, HIT_BATCH, HIT_SAMPLE)
         code = run.wait(wait_s)
@@ -146,7 +162,7 @@ def _no_node_left(run: Campaign) -> None:
 # --- 1. SIGKILL of each node mid-batch, with respawn ----------------------------------------
 
 @pytest.mark.parametrize('node', ['mpc', 'plant', 'learner'])
-def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp_path):
+def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, hit_baseline, tmp_path):
     """The campaign completes (rc 0, every batch with a complete log); the hit batch's entry
     records the restart and is marked degraded; the batches before and after are clean.
 
@@ -159,7 +175,7 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
     assert code == 0, run.output
     assert f"node '{node}' (pid {pid}) exited with code -9: restarting in 0.5 s" in run.output
     _no_node_left(run)
-    _assert_complete_logs(out, B)
+    _assert_complete_logs(out, B, K_HIT)
     first, hit, last = summary_entries(out)
     for clean in (first, last):
         assert (clean['attempt'], clean['faults'], clean['degraded']) == (1, [], False), clean
@@ -177,24 +193,24 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
         [joined] = _faults(hit, 'mpc_joined')
         # held from where the MPC died until the new one joined, and only then
         assert held['samples'] == list(range(held['samples'][0], joined['sample']))
-        assert heard.sample <= held['samples'][0] < K  # the MPC answered all before
+        assert heard.sample <= held['samples'][0] < K_HIT  # the MPC answered all before
         assert hit['missed_samples'] == held['count'] == len(held['samples']) >= 1
         meas = _measurements(out / 'batch_002.mcap')
         status = {m.sample - 1: m.input_status for m in meas[1:]}
         assert {k for k, s in status.items() if s == Measurement.INPUT_HELD} == \
             set(held['samples'])
         assert {k for k, s in status.items() if s != Measurement.INPUT_HELD} == \
-            set(range(K)) - set(held['samples'])
+            set(range(K_HIT)) - set(held['samples'])
         # a proposal the plant applied can die in flight to the learner with the MPC: it
         # is named, and it can only be one of the last before the kill
         log = read_batch_log(out / 'batch_002.mcap')
         logged = {m.sample for _, _, m in log['topics'][names.CONTROL_INPUT]['messages']}
         unrecorded = [k for f in _faults(hit, 'unrecorded_proposals') for k in f['samples']]
-        assert set(range(K)) - set(held['samples']) - logged == set(unrecorded)
+        assert set(range(K_HIT)) - set(held['samples']) - logged == set(unrecorded)
         first_held = held['samples'][0]
         assert unrecorded == list(range(first_held - len(unrecorded), first_held)), unrecorded
-        _same_error_norms([first], baseline, {1})
-        assert hit['error_norm'] != baseline[2]  # it ran on held inputs: a different batch
+        _same_error_norms([first], hit_baseline, {1})
+        assert hit['error_norm'] != hit_baseline[2]  # it ran on held inputs: a different batch
     else:
         assert hit['attempt'] == 2
         [aborted] = _faults(hit, 'aborted_attempt')
@@ -207,19 +223,19 @@ def test_sigkill_mid_batch_is_survived_with_respawn(node, watcher, baseline, tmp
         assert (out / aborted['log']).is_file()
         if not aborted['log'].endswith('.tmp'):
             cut = _measurements(out / aborted['log'])
-            assert [m.sample for m in cut] == list(range(len(cut))) and len(cut) <= K
+            assert [m.sample for m in cut] == list(range(len(cut))) and len(cut) <= K_HIT
             assert {(m.batch, m.attempt) for m in cut} <= {(2, 1)}
             if node == 'plant':  # recorded up to the kill: every sample before the one
                 # heard as it was killed (that one can die in flight to the learner with
                 # its writer, before the reliable retransmission)
                 assert len(cut) >= heard.sample
-        _same_error_norms(summary_entries(out), baseline, set(range(1, B + 1)))
+        _same_error_norms(summary_entries(out), hit_baseline, set(range(1, B + 1)))
 
 
 # --- 1b / 4. SIGKILL without respawn, then --resume -------------------------------------------
 
 @pytest.mark.parametrize('node', ['mpc', 'plant', 'learner'])
-def test_sigkill_without_respawn_fails_and_resume_completes(node, watcher, baseline,
+def test_sigkill_without_respawn_fails_and_resume_completes(node, watcher, hit_baseline,
                                                             tmp_path):
     """--no-respawn: the campaign fails (rc 1, every node ended). `--resume` on the same
     folder completes it: the finished batch's files keep their bytes and its entry, the cut
@@ -249,20 +265,20 @@ def test_sigkill_without_respawn_fails_and_resume_completes(node, watcher, basel
     [aborted] = _faults(entries[1], 'aborted_attempt')
     assert aborted['log'] == 'batch_002.attempt1.incomplete.mcap'
     assert (out / aborted['log']).is_file()
-    _assert_complete_logs(out, B)
-    _same_error_norms(entries, baseline, set(range(1, B + 1)))
+    _assert_complete_logs(out, B, K_HIT)
+    _same_error_norms(entries, hit_baseline, set(range(1, B + 1)))
 
 
 # --- 2. A stopped MPC: the record holds what the plant applied ---------------------------------
 
-def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path):
+def test_stopped_mpc_record_holds_the_applied_inputs(watcher, hit_baseline, tmp_path):
     """SIGSTOP of the MPC for 3 s at batch 2, sample ~10 (plant input_timeout_s 1 s): the
     plant holds its input; the log's u_applied, the trajectories' u and the learner's
     BatchData are what it applied, sample by sample (the plant, simulated again with them,
     gives every logged measurement bit for bit); the held samples are marked; the MPC's
     late answers are in the log as proposals, unlike what was applied."""
     out = tmp_path / 'run'
-    run = Campaign(out, batches=B, params=PARAMS)
+    run = Campaign(out, batches=B, params=PARAMS, sets=HIT_SETS)
     pid = None
     try:
         pid, heard, _ = kill_node_at(watcher, run, 'mpc', HIT_BATCH, HIT_SAMPLE,
@@ -283,7 +299,7 @@ def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path
     [held] = _faults(hit, 'held_samples')
     held_k = held['samples']
     assert len(held_k) >= 2 and held_k == list(range(held_k[0], held_k[-1] + 1))
-    assert heard.sample <= held_k[0] < K
+    assert heard.sample <= held_k[0] < K_HIT
     assert hit['missed_samples'] == len(held_k) and hit['rejected_inputs'] == 0
     assert hit['degraded'] is True and hit['attempt'] == 1
     assert not _faults(hit, 'node_restart') and not _faults(hit, 'mpc_joined')
@@ -293,15 +309,15 @@ def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path
     log = read_batch_log(out / 'batch_002.mcap')
     meas = sorted((m for _, _, m in log['topics'][names.MEASUREMENT]['messages']),
                   key=lambda m: m.sample)
-    assert [m.sample for m in meas] == list(range(K + 1))
+    assert [m.sample for m in meas] == list(range(K_HIT + 1))
     applied = np.array([m.u_applied[0] for m in meas[1:]])
-    status = [m.input_status for m in meas[1:]]  # of the interval k = 0..K-1
+    status = [m.input_status for m in meas[1:]]  # of the interval k = 0..K_HIT-1
     assert [k for k, s in enumerate(status) if s == Measurement.INPUT_HELD] == held_k
     assert all(s == Measurement.INPUT_FRESH for k, s in enumerate(status) if k not in held_k)
     for k in held_k:  # safe_input 'hold': the input of the interval before
         assert applied[k] == applied[held_k[0] - 1]
     # the plant's own numbers: simulated again with the logged inputs, bit for bit
-    assert_resimulated(cfg, 2, meas, applied[:K])
+    assert_resimulated(cfg, 2, meas, applied[:K_HIT])
     # what the learner learned from, and the trajectories file
     data, results, _ = batch_from_log(log, cfg, 2)
     assert np.array_equal(data.u[:, 0], applied)
@@ -311,13 +327,13 @@ def test_stopped_mpc_record_holds_the_applied_inputs(watcher, baseline, tmp_path
     # the MPC's proposals stay in the log: fresh ones are what was applied, late ones not
     proposals = {int(p.sample): p for _, _, p in
                  log['topics'][names.CONTROL_INPUT]['messages']}
-    assert set(proposals) == set(range(K))  # it answered every sample, some too late
-    for k in range(K):
+    assert set(proposals) == set(range(K_HIT))  # it answered every sample, some too late
+    for k in range(K_HIT):
         if k in held_k:
             assert proposals[k].u[0] != applied[k], k
         else:
             assert proposals[k].u[0] == applied[k], k
-    _same_error_norms(entries[:1], baseline, {1})
+    _same_error_norms(entries[:1], hit_baseline, {1})
 
 
 # --- 3. Stray messages and calls from a foreign node --------------------------------------------
