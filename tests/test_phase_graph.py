@@ -21,13 +21,18 @@ from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
 from mlmpc_ros.plant_command import PlantCommander
-from support.faults import K, Campaign, Watcher, campaign_id, summary_entries
+from support.faults import Campaign, Watcher, campaign_id, summary_entries
 from support.resimulate import assert_resimulated
 
 B = 2
 PARAMS = {'plant': {'input_timeout_s': 1.0, 'min_measurement_subscribers': 3,
                     'held_sample_s': 0.5}}
 HIT_SAMPLE = 10
+# Batches of 200 samples: a command is timed by the measurements this process hears, which
+# lag the plant by several samples, and a lockstep batch of 40 samples took under 40 ms on
+# the fastest computer this ran on (a HOLD meant for sample 10 came at sample 20).
+K = 200
+SETS = ('plant.batch_minutes=40.0',)
 
 
 @pytest.fixture(scope='module')
@@ -65,7 +70,7 @@ def _cli(out, command: str):
 def _commanded_run(watcher, out, commands):
     """A campaign into `out`; at batch 1 sample HIT_SAMPLE, each (command, seconds to wait
     after it[, 'cli': through mlmpc-command]) in turn. Returns the run and the answers."""
-    run = Campaign(out, batches=B, params=PARAMS)
+    run = Campaign(out, batches=B, params=PARAMS, sets=SETS)
     answers = []
     try:
         cid = campaign_id(out)
@@ -136,7 +141,7 @@ def test_hold_then_restart_completes_and_marks_the_held_samples(watcher, tmp_pat
 @pytest.mark.parametrize('command', ['STOP', 'ABORT'])
 def test_stop_and_abort_keep_the_record_and_never_learn_from_it(watcher, tmp_path, command):
     """ABORT through the service while RUNNING; STOP with mlmpc-command while HELD (a
-    lockstep batch of 40 samples is over before a new process has found the plant)."""
+    lockstep batch is over before a new process has found the plant)."""
     out = tmp_path / 'run'
     if command == 'STOP':
         _, answers = _commanded_run(watcher, out, [('HOLD', 0.0), ('STOP', 0.0, 'cli')])
