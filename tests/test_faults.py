@@ -37,6 +37,7 @@ import pytest
 
 import rclpy  # noqa: F401  (no skip: a suite without ROS must fail, not pass)
 
+from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import load_config
 from mlmpc_interfaces.msg import ControlInput, Measurement
 from mlmpc_learner.bag import read_batch_log
@@ -44,8 +45,9 @@ from mlmpc_learner.log_tools import batch_from_log
 from mlmpc_ros import names
 from mlmpc_ros.auth import CampaignAuth
 
-from support.faults import (K, RUN_CAMPAIGN, STRAY_PEER, Campaign, Watcher, campaign_id,
-                            finished_files, kill_node_at, pid_alive, summary_entries)
+from support.faults import (K, RUN_CAMPAIGN, SHORT, STRAY_PEER, Campaign, Watcher,
+                            campaign_id, finished_files, kill_node_at, pid_alive,
+                            summary_entries)
 from support.resimulate import assert_resimulated
 
 B = 3  # batches of the fault runs; the hit batch is 2
@@ -80,14 +82,13 @@ def baseline(tmp_path_factory, watcher):
 
 
 @pytest.fixture(scope='module')
-def hit_baseline(tmp_path_factory, watcher):
-    """The undisturbed run of the fault runs' length (HIT_SETS): B batches."""
-    out = tmp_path_factory.mktemp('hit_baseline') / 'run'
-    _run_to_end(Campaign(out, batches=B, params=PARAMS, sets=HIT_SETS))
-    entries = summary_entries(out)
-    assert [(e['batch'], e['attempt'], e['faults']) for e in entries] == \
-        [(b, 1, []) for b in range(1, B + 1)]
-    return {e['batch']: e['error_norm'] for e in entries}
+def hit_baseline(tmp_path_factory):
+    """The undisturbed numbers of the fault runs' length (HIT_SETS), B batches: the offline
+    loop's, which an undisturbed lockstep graph run equals to 1e-9
+    (tests/test_ros_graph.py)."""
+    cfg = load_config(None, [f'batches={B}', *SHORT, *HIT_SETS])
+    return {e['batch']: e['error_norm']
+            for e in run_offline(cfg, tmp_path_factory.mktemp('hit_baseline'))}
 
 
 def _same_error_norms(entries, baseline, batches):
