@@ -91,8 +91,9 @@ UNTIMED = {
 # The longest units, handed out first (longest first) so that no long file is left to
 # run alone at the end; the rest go in xdist's order (most tests first).
 LONG_FIRST = ('graph', 'test_rbd_campaign.py', 'graph_clock', 'test_ros_graph.py',
-              'test_learning_beyond.py', 'test_reproduction.py', 'test_log_tools.py', 'test_case_cott_macchietto.py',
-              'test_studies_cluster.py', 'test_studies.py', 'test_opcua.py', 'test_fleet_plan.py')
+              'test_learning_beyond.py', 'test_reproduction.py', 'test_log_tools.py',
+              'test_case_cott_macchietto.py', 'test_studies_cluster.py', 'test_studies.py',
+              'test_opcua.py', 'test_fleet_plan.py')
 
 
 def _unit(nodeid: str) -> str:

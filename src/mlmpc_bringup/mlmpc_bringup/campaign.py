@@ -33,7 +33,6 @@ from .host_nodes import HostNodes, node_argv, node_ros_args, process_argv  # noq
 from .hosts import HostsError
 from .layout import GraphProcess, layout
 from .placement import Placement
-from .processes import ChildCrashed, Children  # noqa: F401  (for callers)
 from .ros_loop import LOOP_S, Interrupted, StopSignals, own_node  # noqa: F401
 from .run_folder import Campaign, plan_run, prepare, write_config  # noqa: F401
 from .supervise import BACKOFF_S, NotRestarted

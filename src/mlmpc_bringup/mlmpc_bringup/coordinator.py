@@ -3,9 +3,8 @@ of a campaign whose nodes the hosts' agents start (host_agent.py). It starts not
 reads no other host's files: it waits for the agents' beats and nodes, brings every node
 to active over DDS and a replaced node up again (campaign_driver.CampaignDriver, as the
 single launcher does; here a replaced node is a PID that changed in its agent's beat),
-reports a host whose beats stop for
-`host_timeout_s`, counts the beats refused (another key, or none), and at the end shuts
-every node down through its lifecycle.
+reports a host whose beats stop for `host_timeout_s`, counts the beats refused (another
+key, or none), and at the end shuts every node down through its lifecycle.
 
 Its own folder gets the campaign's summary from the graph's events: summary.json with
 the learner's entry of each batch (from its signed END events; a fleet: one per unit

@@ -107,6 +107,7 @@ class HostNodes:
                                      respawn=respawn, max_restarts=max_restarts,
                                      backoff_s=backoff_s, done_on_zero=done_on_zero)
         self.state = HostState.WAITING
+        self.codes: dict[str, int] = {}  # every process's exit code, once stopped
 
     def start(self, argv_of, *, resume: bool = False, word: str = 'resumed') -> None:
         """Every process, argv_of(proc) its command line. resume: their logs go on, after
@@ -156,10 +157,12 @@ class HostNodes:
                                       if node in p.node_ids()), tail=tail)
 
     def stop(self) -> dict[str, int]:
-        """End every process; their exit codes."""
-        codes = self.children.stop_all()
-        self.state = HostState.STOPPED
-        return codes
+        """End every process; their exit codes (a second call, as on leaving the context
+        after a stop, returns the first's)."""
+        if self.state is not HostState.STOPPED:
+            self.codes = self.children.stop_all()
+            self.state = HostState.STOPPED
+        return self.codes
 
     def __enter__(self) -> 'HostNodes':
         return self

@@ -54,10 +54,14 @@ def campaign(out: Path, sets: list[str], rate: float | None, *options: str) -> P
     return out
 
 
+def summary_batches(out: Path) -> list[dict]:
+    return load_campaign(out, trajectories=False)['batches']
+
+
 def figures(out: Path) -> dict:
     """Loop latency and missed samples of a campaign folder."""
     lat = latencies_from_logs(out)
-    missed = sum(b['missed_samples'] for b in load_campaign(out, trajectories=False)['batches'])
+    missed = sum(b['missed_samples'] for b in summary_batches(out))
     return {'median': float(np.median(lat)), 'p99': float(np.percentile(lat, 99)),
             'samples': len(lat), 'missed': missed, 'latencies': lat}
 
@@ -90,18 +94,14 @@ def fleet(tmp: Path, site_tools, site: Path, n: int, sets: list[str], rate: floa
     return 0
 
 
-def error_norms(out: Path) -> list[float]:
-    return [b['error_norm'] for b in load_campaign(out, trajectories=False)['batches']]
-
-
 def lockstep(tmp: Path, site_tools, site: Path, sets: list[str]) -> int:
     """The campaign through the ROS plant, through OPC UA and offline: equal to 1e-9?"""
     server_sets = [a for s in sets for a in ('--set', s)]
-    ros = error_norms(campaign(tmp / 'ros', sets, None))
+    ros = [b['error_norm'] for b in summary_batches(campaign(tmp / 'ros', sets, None))]
     with site_tools.PlantServer(site, default_config(), *server_sets) as server:
-        opcua = error_norms(campaign(tmp / 'opcua',
-                                     sets + site_tools.gateway_settings(site, server.endpoint),
-                                     None))
+        through_opcua = summary_batches(campaign(
+            tmp / 'opcua', sets + site_tools.gateway_settings(site, server.endpoint), None))
+    opcua = [b['error_norm'] for b in through_opcua]
     offline = [b['error_norm'] for b in
                run_offline(load_config(tmp / 'ros' / 'config.yaml'), tmp / 'offline')]
     if not len(ros) == len(opcua) == len(offline):
@@ -112,8 +112,7 @@ def lockstep(tmp: Path, site_tools, site: Path, sets: list[str]) -> int:
         print(f'{k:5d}  ' + '  '.join(f'{e:<17.12g}' for e in row_))
     worst = max(abs(a - b) / abs(b) for r in zip(ros, opcua, offline)
                 for a, b in ((r[0], r[1]), (r[1], r[2]), (r[0], r[2])))
-    missed = sum(b['missed_samples'] for b in load_campaign(tmp / 'opcua',
-                                                            trajectories=False)['batches'])
+    missed = sum(b['missed_samples'] for b in through_opcua)
     print(f'{len(ros)} batches in lockstep; largest relative difference {worst:.2e} '
           f'({"within" if worst <= 1e-9 else "NOT within"} 1e-9); OPC UA missed {missed}; '
           f'{cpu_model()}')
