@@ -141,7 +141,8 @@ def test_a_case_studys_keys_in_the_plant_section_are_refused_naming_the_new_key(
     from mlmpc_core.warm_start import WarmStartError, source_config
     with pytest.raises(WarmStartError, match=r'reactor\.noise_std'):
         source_config(old, load_config())
-    assert set(load_config().plant.to_dict()) == {'kind', 'dt', 'batch_minutes', 'interface'}
+    assert set(load_config().plant.to_dict()) == {'kind', 'dt', 'batch_minutes', 'interface',
+                                                  'noise_redraw_batches'}
 
 
 def test_a_case_study_gives_its_own_generic_defaults():

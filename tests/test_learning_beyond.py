@@ -1,7 +1,7 @@
 """Warm start from another unit's folder, and theta_hat adapted within the batch
 (docs/LEARNING.md). The heavy sweeps (seeds 0-4, every method, the reproduction claims
-with the adaptation on) are in scripts/compare_learning.py; the tests check each target on
-the fewest campaigns that show it.
+with the adaptation on) are the studies of studies/learning/ (mlmpc-compare-learning);
+the tests check each target on the fewest campaigns that show it.
 """
 import json
 import math
@@ -250,8 +250,8 @@ def test_converged_batches_no_worse_than_today(default_runs):
 def test_noise_0_3_stays_stable_and_no_batch_ends_worse(tmp_path, method, seed):
     """0.3 degC, three times the sensor noise the filter is told: it measures the noise
     itself, no false correction reaches batches 1-6, batch 7 is caught. (Batches after
-    the step run on another history, so the sweep in scripts/compare_learning.py reports
-    them separately.)"""
+    the step run on another history, so studies/learning/noise03.yaml reports them
+    separately.)"""
     base = [*FAST, f'learner.method={method}', f'seed={seed}', 'batches=7',
             'reactor.noise_std=0.3']
     runs = {tag: run_offline(load_config(None, [*base, *sets]), tmp_path / tag)

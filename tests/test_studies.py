@@ -272,10 +272,15 @@ def test_tuning_run_resumed(tmp_path):
 
 # --- the shipped study files ----------------------------------------------------------
 
-@pytest.mark.parametrize('name, cells', [('compare_methods.yaml', 40), ('noise.yaml', 300),
-                                         ('tune_m2.yaml', 5), ('tune_m3.yaml', 5)])
-def test_shipped_study_files_expand(name, cells):
-    assert len(load_study(ROOT / 'studies' / name).cells) == cells
+@pytest.mark.parametrize('name, cells, sources', [
+    ('compare_methods.yaml', 40, 0), ('noise.yaml', 300, 0), ('tune_m2.yaml', 5, 0),
+    ('tune_m3.yaml', 5, 0), ('learning/warm.yaml', 24, 12), ('learning/within.yaml', 42, 0),
+    ('learning/noise03.yaml', 45, 0), ('learning/claims.yaml', 7, 0),
+    ('learning/rbd_warm.yaml', 2, 1), ('learning/rbd_adaptation.yaml', 2, 0),
+    ('learning/figure.yaml', 4, 1)])
+def test_shipped_study_files_expand(name, cells, sources):
+    study = load_study(ROOT / 'studies' / name)
+    assert (len(study.cells), len(study.sources)) == (cells, sources)
 
 
 def test_compare_methods_study(tmp_path):

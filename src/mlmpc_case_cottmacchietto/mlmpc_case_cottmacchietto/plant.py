@@ -57,7 +57,7 @@ class CottMacchiettoPlant:
         self.UA = float(scenario.get('UA', ua_for_batch(self.cfg, batch)))
         # the whole batch's noise up front in a fixed order (row k: T, MA, MB, MC, MD), so
         # another process with the same seed and batch sees the same numbers
-        rng = np.random.default_rng([self.seed, batch])
+        rng = np.random.default_rng(self.cfg.plant.noise_stream(self.seed, batch))
         self._noise = rng.standard_normal((K + 1, 5))
         self._x = np.full((K + 1, 5), np.nan)
         self._x[0] = [scenario.get('T0', p['T0']), scenario.get('MA0', p['MA0']),

@@ -54,8 +54,15 @@ def main(argv=None) -> int:
     try:
         if args.command == 'query':
             import csv
+
+            import duckdb
+
             from .query import markdown, query
-            columns, rows = query(args.out, args.sql)
+            try:
+                columns, rows = query(args.out, args.sql)
+            except duckdb.Error as exc:
+                print(f'query error: {exc}', file=sys.stderr)
+                return 2
             if args.csv:
                 writer = csv.writer(sys.stdout)
                 writer.writerow(columns)

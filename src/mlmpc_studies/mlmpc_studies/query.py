@@ -1,5 +1,6 @@
 """DuckDB over a study's store: the view `batches` (one row per batch of every stored
-cell) and, when the study kept them, `trajectories` (one row per sample).
+cell), `sources` (one row per batch of a source cell) when the study has sources, and,
+when the study kept them, `trajectories` (one row per sample).
 
     SELECT "learner.method", batch, median(error_norm) FROM batches GROUP BY ALL
 """
@@ -16,7 +17,7 @@ def connect(out) -> duckdb.DuckDBPyConnection:
     """An in-memory DuckDB with the study's views; cells may differ in their columns
     (a method's own controller fields), so files are read by column name."""
     con = duckdb.connect()
-    for table in (store.BATCHES, store.TRAJECTORIES):
+    for table in (store.BATCHES, store.SOURCES, store.TRAJECTORIES):
         root = store.store_dir(out) / table
         if any(root.glob(f'{store.PREFIX}*/part-0.parquet')):
             pattern = str(root / f'{store.PREFIX}*' / 'part-0.parquet').replace("'", "''")

@@ -6,9 +6,12 @@ the cell's checked settings) in OUT/cells/KEY/, then stores its rows. The cell's
 in its config, from the study file: no worker draws anything, so a cell gives the same
 numbers on any worker, in any order. A finished cell (stored) is skipped; a failed one
 keeps its error and traceback in OUT/failed/KEY.json and is run again with retry_failed.
+A cell that starts warm from a source cell (sources.py) is a task that takes the source's
+task's result: Dask runs it once the source is stored, on any worker.
 """
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -23,10 +26,10 @@ from pathlib import Path
 from mlmpc_core.atomic import write_bytes
 
 from . import store
-from .study_file import Study, cell_key
+from .sources import CELLS, ROLE
+from .study_file import SOURCE_CELL, Study, cell_key
 
 FAILED = 'failed'
-CELLS = 'cells'
 
 
 def _write_json(path: Path, doc) -> None:
@@ -50,9 +53,17 @@ def failures(out) -> dict:
 
 
 def cell_spec(study: Study, cell, out) -> dict:
-    """What a worker needs of a cell: plain data only, so any worker can run it."""
-    return {'key': cell.key, 'values': cell.values, 'config': cell.config,
-            'mode': study.mode, 'types': study.column_types(),
+    """What a worker needs of a cell (or of a source cell): plain data only, so any
+    worker can run it."""
+    is_source = cell.key in {s.key for s in study.sources}
+    values, types = dict(cell.values), study.column_types()
+    if study.sources and not is_source:
+        values[SOURCE_CELL] = cell.needs
+    if is_source:
+        types = {ROLE: 'str'}
+    return {'key': cell.key, 'values': values, 'config': cell.config,
+            'mode': study.mode, 'types': types, 'needs': cell.needs,
+            'role': ROLE if is_source else None,
             'trajectories': study.trajectories, 'out': str(Path(out).resolve())}
 
 
@@ -92,21 +103,42 @@ def _worker_address() -> str | None:
         return None
 
 
-def run_cell(spec: dict) -> dict:
-    """The Dask task of one cell: its campaign, then its rows into the store. Errors are
-    returned, not raised, so they are recorded with their traceback."""
-    from mlmpc_core.campaign import run_offline
+def _config(spec: dict, out: Path):
+    """The cell's checked settings; a warm start on a source names its folder here."""
     from mlmpc_core.config import settings_from
+    cfg = settings_from(spec['config'])
+    if cell_key(cfg.to_dict(), spec['mode'], role=spec['role']) != spec['key']:
+        raise RuntimeError('this worker resolves the cell to another config or runs '
+                           'another project version than the study')
+    if not spec['needs']:
+        return cfg
+    if not store.is_stored(out, spec['needs'], store.SOURCES):
+        raise RuntimeError(f"its source cell {spec['needs']} is not stored (it failed "
+                           'before: --retry-failed runs it again)')
+    config = copy.deepcopy(spec['config'])
+    config['learner']['warm_start'] = {'dir': str(out / CELLS / spec['needs'])}
+    return settings_from(config)
+
+
+def run_cell(spec: dict, source: dict | None = None) -> dict:
+    """The Dask task of one cell: its campaign, then its rows into the store. Errors are
+    returned, not raised, so they are recorded with their traceback. source: the result
+    of the source cell's task, when that ran in this study run."""
+    from mlmpc_core.campaign import run_offline
 
     started = time.perf_counter()
     key, out = spec['key'], Path(spec['out'])
+    table = store.SOURCES if spec['role'] else store.BATCHES
     where = {'key': key, 'worker': f'{socket.gethostname()}:{os.getpid()}'}
+    if store.is_stored(out, key, table):
+        # run again by Dask after its worker died: a source's folder may be being read
+        return {**where, 'ok': True, 'stored': False, 'seconds': 0.0}
+    if source is not None and not source['ok']:
+        return {**where, 'ok': False, 'traceback': '', 'seconds': 0.0,
+                'error': f"its source cell {spec['needs']} failed: {source['error']}"}
     try:
         _check_one_blas_thread()
-        cfg = settings_from(spec['config'])
-        if cell_key(cfg.to_dict(), spec['mode']) != key:
-            raise RuntimeError('this worker resolves the cell to another config or runs '
-                               'another project version than the study')
+        cfg = _config(spec, out)
         cell_dir = out / CELLS / key
         shutil.rmtree(cell_dir, ignore_errors=True)  # a run cut before it was stored
         cell_dir.mkdir(parents=True)
@@ -121,7 +153,7 @@ def run_cell(spec: dict) -> dict:
         if spec['trajectories']:
             traj = store.trajectory_table(
                 sorted((cell_dir / 'trajectories').glob('batch_*.npz')), key)
-        stored = store.write_cell(out, key, batches, traj)
+        stored = store.write_cell(out, key, batches, traj, table=table)
         return {**where, 'ok': True, 'stored': stored,
                 'seconds': time.perf_counter() - started}
     except Exception as exc:  # recorded as a failed cell, the study goes on
@@ -170,10 +202,16 @@ class Progress:
 
 
 def run_cells(client, specs: list[dict], record, progress: bool = True) -> list[dict]:
-    """Submit every spec as a task keyed by its cell; record(result) as each ends."""
+    """Submit every spec as a task keyed by its cell, a cell after the source cell it
+    needs when that is in specs too; record(result) as each ends."""
     from dask.distributed import as_completed
-    futures = {client.submit(run_cell, spec, key=f'cell-{spec["key"]}', pure=False):
-               spec['key'] for spec in specs}
+    by_key, futures = {}, {}
+    for spec in sorted(specs, key=lambda s: s['role'] is None):  # sources first
+        needed = [by_key[spec['needs']]] if spec['needs'] in by_key else []
+        future = client.submit(run_cell, spec, *needed, key=f'cell-{spec["key"]}',
+                               pure=False)
+        by_key[spec['key']] = future
+        futures[future] = spec['key']
     bar = Progress(len(futures), client, progress)
     results = []
     try:
@@ -208,13 +246,19 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
         shutil.copyfile(study.path, out / 'study.yaml')
     _write_json(out / 'cells.json', [{'key': c.key, 'values': c.values}
                                      for c in study.cells])
-    done, failed = store.finished(out), failures(out)
-    todo = [c for c in study.cells if c.key not in done
-            and (retry_failed or c.key not in failed)]
-    skipped = sum(c.key in done for c in study.cells)
-    held = sum(c.key in failed and c.key not in done for c in study.cells) \
+    if study.sources:
+        _write_json(out / 'sources.json', [{'key': c.key, 'values': c.values}
+                                           for c in study.sources])
+    done = store.finished(out) | store.finished(out, store.SOURCES)
+    failed = failures(out)
+    every = study.sources + study.cells
+    todo = [c for c in every if c.key not in done and (retry_failed or c.key not in failed)]
+    skipped = sum(c.key in done for c in every)
+    held = sum(c.key in failed and c.key not in done for c in every) \
         if not retry_failed else 0
-    say(f'study: {len(study.cells)} cells; {skipped} already done, skipped; '
+    n = len(study.sources)
+    with_sources = f" (and {n} source cell{'s' * (n != 1)})" if n else ''
+    say(f'study: {len(study.cells)} cells{with_sources}; {skipped} already done, skipped; '
         + (f'{held} failed before, skipped (--retry-failed runs them); ' if held else '')
         + f'{len(todo)} to run')
 
@@ -223,7 +267,7 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
         if result['ok']:
             path.unlink(missing_ok=True)
         else:
-            cell = next(c for c in study.cells if c.key == result['key'])
+            cell = next(c for c in every if c.key == result['key'])
             _write_json(path, {**result, 'values': cell.values})
 
     results = []
@@ -237,7 +281,7 @@ def run_study(study: Study, out, scheduler: str | None = None, workers: int | No
     for r in bad:
         say(f"cell {r['key']} failed: {r['error']} (traceback in {out / FAILED}/"
             f"{r['key']}.json)")
-    counts = {'cells': len(study.cells), 'skipped': skipped, 'held_failed': held,
+    counts = {'cells': len(every), 'skipped': skipped, 'held_failed': held,
               'ran': len(results) - len(bad), 'failed': len(bad)}
     say(f"study: {counts['ran']} cells run, {counts['failed']} failed, "
         f"{counts['skipped']} skipped; store {store.store_dir(out)}")

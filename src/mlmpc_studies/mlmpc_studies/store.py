@@ -2,10 +2,13 @@
 
     OUT/store/batches/cell=KEY/part-0.parquet        one row per batch
     OUT/store/trajectories/cell=KEY/part-0.parquet   one row per sample (on request)
+    OUT/store/sources/cell=KEY/part-0.parquet        one row per batch of a source cell
 
 A batch row holds every summary.json field of the batch, flattened with `_`
 (`error_norm`, `qp_solve_us_median`, `theta_hat_mean`, ...), `cell`, `batch`, and one
-column per axis named by its dotted key (`learner.method`, `seed`). A cell's partition is
+column per axis named by its dotted key (`learner.method`, `seed`); in a study with
+sources, `source_cell` too (the key of the source a cell started warm from). A source
+cell's rows have `source` (its name) in place of the axes. A cell's partition is
 written in a hidden folder and renamed into place: a killed worker leaves no half cell,
 and a cell that is already there is never written again.
 """
@@ -23,6 +26,7 @@ import pyarrow.parquet as pq
 
 BATCHES = 'batches'
 TRAJECTORIES = 'trajectories'
+SOURCES = 'sources'
 PREFIX = 'cell='
 # measured on the wall clock: they differ between any two runs of the same cell
 TIMING = ('qp_solve_us', 'solve_us')
@@ -38,9 +42,14 @@ def partition(out, key: str, table: str = BATCHES) -> Path:
     return store_dir(out) / table / f'{PREFIX}{key}'
 
 
-def finished(out) -> set:
-    """The keys of the cells whose batches are stored."""
-    root = store_dir(out) / BATCHES
+def is_stored(out, key: str, table: str = BATCHES) -> bool:
+    return (partition(out, key, table) / 'part-0.parquet').is_file()
+
+
+def finished(out, table: str = BATCHES) -> set:
+    """The keys of the cells (of the source cells: table SOURCES) whose batches are
+    stored."""
+    root = store_dir(out) / table
     if not root.is_dir():
         return set()
     return {p.name[len(PREFIX):] for p in root.iterdir()
@@ -136,13 +145,14 @@ def _publish(table: pa.Table, final: Path) -> bool:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def write_cell(out, key: str, batches: pa.Table, trajectories: pa.Table | None = None) -> bool:
+def write_cell(out, key: str, batches: pa.Table, trajectories: pa.Table | None = None,
+               table: str = BATCHES) -> bool:
     """Store one cell; its batches last, as they mark the cell done. False: it was
-    stored already."""
+    stored already. table: SOURCES for a source cell."""
     if trajectories is not None:
         _publish(trajectories, partition(out, key, TRAJECTORIES))
-    return _publish(batches, partition(out, key, BATCHES))
+    return _publish(batches, partition(out, key, table))
 
 
-__all__ = ['BATCHES', 'TRAJECTORIES', 'TIMING', 'batch_table', 'finished', 'flatten',
-           'partition', 'store_dir', 'trajectory_table', 'write_cell']
+__all__ = ['BATCHES', 'SOURCES', 'TRAJECTORIES', 'TIMING', 'batch_table', 'finished', 'flatten',
+           'is_stored', 'partition', 'store_dir', 'trajectory_table', 'write_cell']

@@ -8,6 +8,8 @@ expanded into cells (one campaign each) and checked before anything runs.
       seed: {range: [0, 25]}
     zip:                                   # axes that move together
       - {reactor.theta_schedule: [{1: 0.09}, {1: 0.07}], label: [nominal, fouled]}
+    sources:                               # campaigns that cells start warm from
+      unit_a: {batches: 6}                 # (learner.warm_start: {source: unit_a})
 
 Every cell is resolved into its checked config here, so a key or value the config refuses
 is refused for the whole study, naming the key; what fails only when the campaign runs is
@@ -25,9 +27,12 @@ from pathlib import Path
 from mlmpc_core.config import ConfigError, merged_dict, read_config_file, read_yaml
 from mlmpc_core.config.model import Settings
 
-KEYS = ('base', 'set', 'axes', 'zip', 'mode', 'trajectories', 'tune')
+from . import sources as src
+
+KEYS = ('base', 'set', 'axes', 'zip', 'sources', 'mode', 'trajectories', 'tune')
 MODES = ('offline', 'graph')
 LABEL = 'label'
+SOURCE_CELL = 'source_cell'   # a cell's column: the key of the source it started from
 
 
 class StudyError(ValueError):
@@ -39,6 +44,7 @@ class Cell:
     key: str            # sha256 of the resolved config, the mode and the project version
     values: dict        # axis (dotted key) -> this cell's value, in the file's order
     config: dict        # the resolved config (Settings.to_dict())
+    needs: str | None = None   # the key of the source cell it starts warm from
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,7 @@ class Study:
     trajectories: bool = False
     tune: dict | None = None
     cells: list = field(default_factory=list)
+    sources: list = field(default_factory=list)  # source cells (values: {'source': name})
     doc: dict = field(default_factory=dict)  # the file's mapping, for studies derived from it
 
     @property
@@ -60,8 +67,11 @@ class Study:
     def column_types(self) -> dict:
         """Each axis's store column type, one for all its values (a Parquet dataset needs
         one type per column across cells)."""
-        return {name: _column_type(values) for factor in self.factors
-                for name, values in factor.items()}
+        types = {name: _column_type(values) for factor in self.factors
+                 for name, values in factor.items()}
+        if self.sources:
+            types.update({src.ROLE: 'str', SOURCE_CELL: 'str'})
+        return types
 
 
 def project_version() -> str:
@@ -77,10 +87,14 @@ def project_version() -> str:
         return text.split('<version>', 1)[1].split('</version>', 1)[0].strip()
 
 
-def cell_key(config: dict, mode: str, version: str | None = None) -> str:
-    text = json.dumps({'config': config, 'mode': mode,
-                       'version': version or project_version()},
-                      sort_keys=True, separators=(',', ':'))
+def cell_key(config: dict, mode: str, version: str | None = None,
+             role: str | None = None) -> str:
+    """role: 'source' for a source cell, so that a source never shares a key (and a
+    folder) with a study cell of the same config."""
+    doc = {'config': config, 'mode': mode, 'version': version or project_version()}
+    if role:
+        doc['role'] = role
+    text = json.dumps(doc, sort_keys=True, separators=(',', ':'))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -185,21 +199,44 @@ def resolve(base_data: dict | None, overrides: dict) -> Settings:
     """The settings of the base config with {dotted key: value} set in order, each as
     `--set` sets it (load_config(base, overrides))."""
     layers = ([base_data] if base_data else []) + [
-        _nested(k, v) for k, v in overrides.items() if k != LABEL]
+        _nested(k, v) for k, v in overrides.items()
+        if k != LABEL and not k.startswith(src.PREFIX)]
     return Settings.from_dict(merged_dict(layers))
 
 
-def expand(path: Path, base: Path | None, sets: dict, factors: list, mode: str) -> list:
+def _source_cell(base_data, own: dict, source_sets: dict, moved: dict, name: str,
+                 mode: str, version: str) -> Cell:
+    config = resolve(base_data, src.source_overrides(own, source_sets, moved)).to_dict()
+    return Cell(key=cell_key(config, mode, version, role=src.ROLE), values={src.ROLE: name},
+                config=config)
+
+
+def expand(path: Path, base: Path | None, sets: dict, factors: list, mode: str,
+           source_sets: dict | None = None) -> tuple[list, list]:
+    """(the study's cells, the source cells they start warm from)."""
     base_data = read_config_file(base) if base is not None else None
     version = project_version()
-    cells, keys = [], {}
+    source_sets = source_sets or {}
+    cells, keys, source_cells = [], {}, {}
     per_factor = [[dict(zip(f, vals)) for vals in zip(*f.values())] for f in factors]
     for combo in itertools.product(*per_factor):
         values = {k: v for part in combo for k, v in part.items()}
+        where = ', '.join(f'{k}={v!r}' for k, v in values.items()) or 'every cell'
+        own, moved = src.split({**sets, **values}, source_sets, StudyError)
+        name = src.wanted(own, source_sets, StudyError)
+        needs = None
+        if name is not None:
+            try:
+                source = _source_cell(base_data, own, source_sets[name],
+                                      moved.get(name, {}), name, mode, version)
+            except ConfigError as exc:
+                raise StudyError(f'{path}: the source {name!r} of the cell {where} is '
+                                 f'refused: {exc}') from None
+            needs = source_cells.setdefault(source.key, source).key
+            own[src.WARM_START] = src.folder_of(needs)
         try:
-            cfg = resolve(base_data, {**sets, **values})
+            cfg = resolve(base_data, own)
         except ConfigError as exc:
-            where = ', '.join(f'{k}={v!r}' for k, v in values.items()) or 'every cell'
             raise StudyError(f'{path}: the cell {where} is refused: {exc}') from None
         resolved = cfg.to_dict()
         key = cell_key(resolved, mode, version)
@@ -207,8 +244,8 @@ def expand(path: Path, base: Path | None, sets: dict, factors: list, mode: str) 
             raise StudyError(f'{path}: cells {keys[key]} and {values} resolve to the same '
                              'config (an axis that changes nothing)')
         keys[key] = values
-        cells.append(Cell(key=key, values=values, config=resolved))
-    return cells
+        cells.append(Cell(key=key, values=values, config=resolved, needs=needs))
+    return cells, list(source_cells.values())
 
 
 def load_study(path, doc: dict | None = None) -> Study:
@@ -239,10 +276,12 @@ def load_study(path, doc: dict | None = None) -> Study:
     base = _find_base(path, doc.get('base'))
     sets = dict(_mapping('set', doc.get('set')))
     factors = _factors(doc, sets)
-    cells = expand(path, base, sets, factors, mode)
+    source_sets = src.parse(doc.get('sources'), StudyError)
+    cells, sources = expand(path, base, sets, factors, mode, source_sets)
     return Study(path=path, base=base, sets=sets, factors=factors, mode=mode,
-                 trajectories=trajectories, tune=tune, cells=cells, doc=doc)
+                 trajectories=trajectories, tune=tune, cells=cells, sources=sources,
+                 doc=doc)
 
 
 __all__ = ['Cell', 'Study', 'StudyError', 'cell_key', 'load_study', 'project_version',
-           'resolve', 'LABEL']
+           'resolve', 'LABEL', 'SOURCE_CELL']

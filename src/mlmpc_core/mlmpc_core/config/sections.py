@@ -11,6 +11,8 @@ from typing import Literal
 
 from ..section import (REQUIRED, ConfigError, Section, check_value, section, setting)
 
+NOISE_REDRAW_OFFSET = 1000
+
 
 @section
 class PlantSettings(Section):
@@ -20,17 +22,31 @@ class PlantSettings(Section):
     interface: Literal['ros', 'opcua'] = 'ros'
     dt: float = setting(REQUIRED, positive=True)  # min, the sample time
     batch_minutes: float = setting(REQUIRED, positive=True)
+    # batches whose measurement noise comes from another stream (seed + NOISE_REDRAW_OFFSET),
+    # every other batch's as the seed gives it: what another realisation of those batches
+    # alone does to the rest of a campaign
+    noise_redraw_batches: tuple = ()
 
     @property
     def n_samples(self) -> int:
         """K, the samples of a batch."""
         return int(round(self.batch_minutes / self.dt))
 
+    def noise_stream(self, seed: int, batch: int) -> list[int]:
+        """The seed sequence of `batch`'s measurement noise (numpy default_rng)."""
+        redrawn = batch in self.noise_redraw_batches
+        return [seed + NOISE_REDRAW_OFFSET if redrawn else seed, batch]
+
     def check(self, path: str) -> None:
         ratio = self.batch_minutes / self.dt
         if abs(ratio - round(ratio)) > 1e-9:
             raise ConfigError(f"config key '{path}.batch_minutes' must be a multiple of "
                               f"'{path}.dt'")
+        redraw = self.noise_redraw_batches
+        if not isinstance(redraw, tuple) or not all(
+                isinstance(b, int) and not isinstance(b, bool) and b >= 1 for b in redraw):
+            raise ConfigError(f"config key '{path}.noise_redraw_batches' must be a list of "
+                              f'batches >= 1, got {redraw!r}')
 
 
 @section

@@ -86,7 +86,7 @@ class RbdPlant:
         self.ic = ic
         K = self.n_samples
         self.batch, self.k = batch, 0
-        rng = np.random.default_rng([self.seed, batch])
+        rng = np.random.default_rng(self.cfg.plant.noise_stream(self.seed, batch))
         self._noise = rng.standard_normal(K + 1)
         self._Y = np.full((K + 1, NY), np.nan)
         self._Y[0] = self.col.initial_state(ic['n_acid0'], ic['n_glycol0'], ic['T0'],

@@ -121,7 +121,7 @@ class ReactorPlant:
         self.theta = float(scenario.get('theta', self.cfg.theta_for_batch(batch)))
         # all noise of the batch drawn up front in one fixed order (row k: T, CA), so a
         # separate process with the same seed and batch sees exactly the same numbers
-        rng = np.random.default_rng([self.seed, batch])
+        rng = np.random.default_rng(self.cfg.plant.noise_stream(self.seed, batch))
         self._noise = rng.standard_normal((K + 1, 2))
         self._x_true = np.full((K + 1, 2), np.nan)
         self._x_true[0] = [scenario.get('T0', self.p.T0), scenario.get('CA0', self.p.CA0)]
