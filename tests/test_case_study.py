@@ -183,7 +183,8 @@ def test_plugin_found_and_its_section_is_the_only_case_section(plugin_dir):
     assert cfg.tank.to_dict() == {'theta': 0.2, 'd': 0.5, 'T0': 20.0, 'noise_std': 0.05}
     assert cfg.tank is cfg.case
     # no other case study's keys: only the generic plant keys and its own section
-    assert set(cfg.plant.to_dict()) == {'kind', 'dt', 'batch_minutes', 'interface'}
+    assert set(cfg.plant.to_dict()) == {'kind', 'dt', 'batch_minutes', 'interface',
+                                        'noise_redraw_batches'}
     assert 'rbd' not in cfg.to_dict() and 'reactor' not in cfg.to_dict()
     assert io_sizes(cfg) == (1, 1) and type(make_plant(cfg)).__name__ == 'TankPlant'
     with pytest.raises(ConfigError, match=r'tank\.theta'):

@@ -146,19 +146,27 @@ def test_a_cell_gives_what_run_campaign_offline_gives(ran, tmp_path):
     timings."""
     study, out, _, _ = ran
     cell = study.cells[-1]
-    sets = ['batches=2', 'plant.batch_minutes=20', 'output.figures=false',
-            f"learner.method={cell.values['learner.method']}", f"seed={cell.values['seed']}"]
+    assert_stored_as_run_offline(out, cell.key, [
+        'batches=2', 'plant.batch_minutes=20', 'output.figures=false',
+        f"learner.method={cell.values['learner.method']}", f"seed={cell.values['seed']}"],
+        tmp_path / 'direct')
+
+
+def assert_stored_as_run_offline(out, key: str, sets: list, direct) -> list[dict]:
+    """The stored rows of cell `key` equal `run_campaign.py --offline --set ...` run on
+    one BLAS thread into `direct`, in every field but the wall-clock timings."""
     env = {**os.environ, 'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'}
     subprocess.run([sys.executable, str(ROOT / 'scripts' / 'run_campaign.py'), '--offline',
                     '--config', str(ROOT / 'config' / 'reactor_default.yaml'),
-                    *(f'--set={s}' for s in sets), '--out', str(tmp_path / 'direct')],
+                    *(f'--set={s}' for s in sets), '--out', str(direct)],
                    env=env, check=True, capture_output=True, timeout=300)
-    entries = json.loads((tmp_path / 'direct' / 'summary.json').read_text())['batches']
-    rows = stored_rows(out, f"SELECT * FROM batches WHERE cell = '{cell.key}' ORDER BY batch")
+    entries = json.loads((Path(direct) / 'summary.json').read_text())['batches']
+    rows = stored_rows(out, f"SELECT * FROM batches WHERE cell = '{key}' ORDER BY batch")
     for entry, row in zip(entries, rows, strict=True):
         for name, value in flatten(entry).items():
             if not name.startswith(TIMING):
                 assert row[name] == value, name
+    return rows
 
 
 def test_a_graph_cell_gives_the_offline_cells_numbers(tmp_path):

@@ -13,10 +13,9 @@ import pytest
 
 from mlmpc_core.campaign import run_offline
 from mlmpc_core.config import ConfigError, load_config
-from mlmpc_studies.store import TIMING, flatten
 from mlmpc_studies.study_file import StudyError, load_study
 
-from test_studies import ROOT, SMALL, cli, stored_rows, write_study
+from test_studies import ROOT, SMALL, assert_stored_as_run_offline, cli, stored_rows, write_study
 
 WARM = {'source': 'unit_a'}
 SOURCE = {'batches': 3, 'reactor.theta_schedule': {1: 0.09}}
@@ -91,21 +90,11 @@ def test_a_warm_cell_equals_a_warm_start_from_its_sources_folder(tmp_path):
     source_entries = json.loads((folder / 'summary.json').read_text())['batches']
     assert [r['error_norm'] for r in sources if r['cell'] == cell.needs] == \
         [e['error_norm'] for e in source_entries]
-    sets = ['batches=2', 'plant.batch_minutes=20', 'output.figures=false',
-            'reactor.theta_schedule={1: 0.07}', 'learner.method=m2',
-            f"seed={cell.values['seed']}", f'learner.warm_start={folder}']
-    env = {**os.environ, 'OMP_NUM_THREADS': '1', 'OPENBLAS_NUM_THREADS': '1'}
-    subprocess.run([sys.executable, str(ROOT / 'scripts' / 'run_campaign.py'), '--offline',
-                    '--config', str(ROOT / 'config' / 'reactor_default.yaml'),
-                    *(f'--set={s}' for s in sets), '--out', str(tmp_path / 'direct')],
-                   env=env, check=True, capture_output=True, timeout=300)
-    entries = json.loads((tmp_path / 'direct' / 'summary.json').read_text())['batches']
-    rows = stored_rows(out, f"SELECT * FROM batches WHERE cell = '{cell.key}' ORDER BY batch")
+    rows = assert_stored_as_run_offline(out, cell.key, [
+        'batches=2', 'plant.batch_minutes=20', 'output.figures=false',
+        'reactor.theta_schedule={1: 0.07}', 'learner.method=m2',
+        f"seed={cell.values['seed']}", f'learner.warm_start={folder}'], tmp_path / 'direct')
     assert rows[0]['source_cell'] == cell.needs and rows[0]['warm_start_batch'] == 3
-    for entry, row in zip(entries, rows, strict=True):
-        for name, value in flatten(entry).items():
-            if not name.startswith(TIMING):
-                assert row[name] == value, name
     cold = stored_rows(out, 'SELECT error_norm FROM batches WHERE batch = 1 AND '
                             '"learner.warm_start" = \'null\'')
     assert rows[0]['error_norm'] < 0.2 * min(r['error_norm'] for r in cold)
