@@ -48,15 +48,15 @@ class Campaigns:
     batch error_norm, the corrections applied and the fallbacks."""
 
     def __init__(self, folder: Path):
-        from mlmpc_studies.query import connect
-        con = connect(folder)
+        from mlmpc_studies import store
+        from mlmpc_studies.query import query
         self.cells = json.loads((folder / 'cells.json').read_text())
         self.runs = {}
-        tables = ['batches'] + (['sources'] if (folder / 'sources.json').is_file() else [])
+        tables = [store.BATCHES] + ([store.SOURCES] if store.finished(folder, store.SOURCES)
+                                    else [])
         for table in tables:
-            rel = con.execute(f'SELECT * FROM {table} ORDER BY cell, batch')
-            names = [d[0] for d in rel.description]
-            for row in rel.fetchall():
+            names, rows = query(folder, f'SELECT * FROM {table} ORDER BY cell, batch')
+            for row in rows:
                 r = dict(zip(names, row))
                 run = self.runs.setdefault(r['cell'], {'error_norm': [], 'applied': [],
                                                        'fallbacks': 0})
@@ -66,12 +66,13 @@ class Campaigns:
                 run['source_cell'] = r.get('source_cell')
 
     def get(self, want: dict) -> dict:
-        """The one cell whose axis values include these {dotted key: value}."""
-        keys = [c['key'] for c in self.cells
-                if all(c['values'].get(k) == v for k, v in want.items())]
-        if len(keys) != 1:
-            raise LookupError(f'{len(keys)} cells have {want}')
-        return self.runs[keys[0]]
+        """The one cell whose axis values include these {dotted key: value}: its run,
+        with its axis values as 'values'."""
+        cells = [c for c in self.cells
+                 if all(c['values'].get(k) == v for k, v in want.items())]
+        if len(cells) != 1:
+            raise LookupError(f'{len(cells)} cells have {want}')
+        return {**self.runs[cells[0]['key']], 'values': cells[0]['values']}
 
     def source_of(self, run: dict) -> dict:
         return self.runs[run['source_cell']]
@@ -107,9 +108,10 @@ def part_warm(c: Campaigns) -> list[str]:
     for m in ('m1_ls', 'm2'):
         for tag, text in NOISE_TAGS:
             c0 = c.get({METHOD: m, LABEL: tag, WARM: None})['error_norm']
-            w = c.get({METHOD: m, LABEL: tag, WARM: {'source': 'unit_a'}})['error_norm']
+            warm = c.get({METHOD: m, LABEL: tag, WARM: {'source': 'unit_a'}})
+            w, seeds = warm['error_norm'], warm['values']
             if tag != 'nf':
-                text = f'0.1 degC, {tag[1:]} / {int(tag[1:]) + 5}'
+                text = f"0.1 degC, {seeds['sources.unit_a.seed']} / {seeds[SEED]}"
             rows.append(f'| {m} | {text} | {c0[0]:.2f} | {w[0]:.2f} | **{w[0] / c0[0]:.3f}** |'
                         f' {c0[1]:.2f}, {c0[2]:.2f} | {w[1]:.2f}, {w[2]:.2f} |')
     return rows
@@ -121,10 +123,10 @@ def part_within(c: Campaigns) -> list[str]:
             '|---|---|---|---|---|---|---|---|---|']
     for m in ('m1', 'm1_ls', 'm2'):
         for tag, text in NOISE_TAGS:
-            off = c.get({METHOD: m, LABEL: tag, ADAPT: False})
-            on = c.get({METHOD: m, LABEL: tag, ADAPT: True})
+            off = c.get({METHOD: m, LABEL: tag, ADAPT: False})['error_norm']
+            on_run = c.get({METHOD: m, LABEL: tag, ADAPT: True})
+            on, ap = on_run['error_norm'], on_run['applied']
             nm = c.get({METHOD: 'nmpc', LABEL: tag})['error_norm']
-            off, ap, on = off['error_norm'], on['applied'], on['error_norm']
             rows.append(f'| {m} | {text} | {off[6]:.2f} | {on[6]:.2f} | {nm[6]:.2f} | '
                         f'**{on[6] / nm[6]:.2f}** | {on[5] / off[5]:.3f} | '
                         f'{on[9] / off[9]:.3f} | {ap[5]}, {ap[6]}, {ap[9]} |')

@@ -19,8 +19,8 @@ def connect(out) -> duckdb.DuckDBPyConnection:
     con = duckdb.connect()
     for table in (store.BATCHES, store.SOURCES, store.TRAJECTORIES):
         root = store.store_dir(out) / table
-        if any(root.glob(f'{store.PREFIX}*/part-0.parquet')):
-            pattern = str(root / f'{store.PREFIX}*' / 'part-0.parquet').replace("'", "''")
+        if any(root.glob(f'{store.PREFIX}*/{store.PART}')):
+            pattern = str(root / f'{store.PREFIX}*' / store.PART).replace("'", "''")
             con.execute(f"CREATE VIEW {table} AS SELECT * FROM read_parquet('{pattern}', "
                         'union_by_name = true, hive_partitioning = false)')
     return con

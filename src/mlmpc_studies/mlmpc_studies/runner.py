@@ -55,15 +55,13 @@ def failures(out) -> dict:
 def cell_spec(study: Study, cell, out) -> dict:
     """What a worker needs of a cell (or of a source cell): plain data only, so any
     worker can run it."""
-    is_source = cell.key in {s.key for s in study.sources}
     values, types = dict(cell.values), study.column_types()
-    if study.sources and not is_source:
-        values[SOURCE_CELL] = cell.needs
-    if is_source:
+    if cell.role == ROLE:
         types = {ROLE: 'str'}
+    elif study.sources:
+        values[SOURCE_CELL] = cell.needs
     return {'key': cell.key, 'values': values, 'config': cell.config,
-            'mode': study.mode, 'types': types, 'needs': cell.needs,
-            'role': ROLE if is_source else None,
+            'mode': study.mode, 'types': types, 'needs': cell.needs, 'role': cell.role,
             'trajectories': study.trajectories, 'out': str(Path(out).resolve())}
 
 
@@ -104,7 +102,8 @@ def _worker_address() -> str | None:
 
 
 def _config(spec: dict, out: Path):
-    """The cell's checked settings; a warm start on a source names its folder here."""
+    """The cell's checked settings; a warm start on a source gets its folder's path here
+    (the config names it relative to the study folder)."""
     from mlmpc_core.config import settings_from
     cfg = settings_from(spec['config'])
     if cell_key(cfg.to_dict(), spec['mode'], role=spec['role']) != spec['key']:
@@ -116,7 +115,8 @@ def _config(spec: dict, out: Path):
         raise RuntimeError(f"its source cell {spec['needs']} is not stored (it failed "
                            'before: --retry-failed runs it again)')
     config = copy.deepcopy(spec['config'])
-    config['learner']['warm_start'] = {'dir': str(out / CELLS / spec['needs'])}
+    warm = config['learner']['warm_start']
+    warm['dir'] = str(out / warm['dir'])
     return settings_from(config)
 
 

@@ -28,6 +28,7 @@ BATCHES = 'batches'
 TRAJECTORIES = 'trajectories'
 SOURCES = 'sources'
 PREFIX = 'cell='
+PART = 'part-0.parquet'   # a partition's one file
 # measured on the wall clock: they differ between any two runs of the same cell
 TIMING = ('qp_solve_us', 'solve_us')
 ARROW_TYPES = {'bool': pa.bool_(), 'int': pa.int64(), 'float': pa.float64(),
@@ -43,7 +44,7 @@ def partition(out, key: str, table: str = BATCHES) -> Path:
 
 
 def is_stored(out, key: str, table: str = BATCHES) -> bool:
-    return (partition(out, key, table) / 'part-0.parquet').is_file()
+    return (partition(out, key, table) / PART).is_file()
 
 
 def finished(out, table: str = BATCHES) -> set:
@@ -53,7 +54,7 @@ def finished(out, table: str = BATCHES) -> set:
     if not root.is_dir():
         return set()
     return {p.name[len(PREFIX):] for p in root.iterdir()
-            if p.name.startswith(PREFIX) and (p / 'part-0.parquet').is_file()}
+            if p.name.startswith(PREFIX) and (p / PART).is_file()}
 
 
 def flatten(entry: dict, prefix: str = '') -> dict:
@@ -124,19 +125,19 @@ def trajectory_table(npz_files: list[Path], key: str) -> pa.Table:
 
 
 def _publish(table: pa.Table, final: Path) -> bool:
-    """Write table as final/part-0.parquet through a hidden sibling renamed into place;
+    """Write table as final/PART through a hidden sibling renamed into place;
     False when final was already there (then nothing changes)."""
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.parent / f'.{final.name}.{uuid.uuid4().hex}'
     tmp.mkdir()
     try:
-        pq.write_table(table, tmp / 'part-0.parquet')
-        with open(tmp / 'part-0.parquet', 'rb') as fh:
+        pq.write_table(table, tmp / PART)
+        with open(tmp / PART, 'rb') as fh:
             os.fsync(fh.fileno())
         try:
             os.rename(tmp, final)  # refused when final exists and holds the file
         except OSError:
-            if (final / 'part-0.parquet').is_file():
+            if (final / PART).is_file():
                 return False
             shutil.rmtree(final, ignore_errors=True)
             os.rename(tmp, final)
@@ -154,5 +155,5 @@ def write_cell(out, key: str, batches: pa.Table, trajectories: pa.Table | None =
     return _publish(batches, partition(out, key, table))
 
 
-__all__ = ['BATCHES', 'SOURCES', 'TRAJECTORIES', 'TIMING', 'batch_table', 'finished', 'flatten',
-           'is_stored', 'partition', 'store_dir', 'trajectory_table', 'write_cell']
+__all__ = ['BATCHES', 'PART', 'SOURCES', 'TRAJECTORIES', 'TIMING', 'batch_table', 'finished',
+           'flatten', 'is_stored', 'partition', 'store_dir', 'trajectory_table', 'write_cell']

@@ -45,6 +45,7 @@ class Cell:
     values: dict        # axis (dotted key) -> this cell's value, in the file's order
     config: dict        # the resolved config (Settings.to_dict())
     needs: str | None = None   # the key of the source cell it starts warm from
+    role: str | None = None    # 'source' for a source cell (part of its key)
 
 
 @dataclass(frozen=True)
@@ -208,7 +209,7 @@ def _source_cell(base_data, own: dict, source_sets: dict, moved: dict, name: str
                  mode: str, version: str) -> Cell:
     config = resolve(base_data, src.source_overrides(own, source_sets, moved)).to_dict()
     return Cell(key=cell_key(config, mode, version, role=src.ROLE), values={src.ROLE: name},
-                config=config)
+                config=config, role=src.ROLE)
 
 
 def expand(path: Path, base: Path | None, sets: dict, factors: list, mode: str,
